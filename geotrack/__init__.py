@@ -1,0 +1,40 @@
+"""geotrack: model-based 3D motion tracking with geometric constraints.
+
+Implements Yagishita & Yamamoto, "Motion Analysis with Geometrical Constraints": the
+spatio-temporal gradient constraint composed with an articulated model's Jacobian
+(eqs. 1–4), fused with plane / curved-surface / curve / fixed-point constraints (eqs. 5–8)
+by weighted least squares (eq. 9), and the iterative estimation of constraint surfaces
+(section 3).
+"""
+
+from geotrack import _gl
+
+_gl.select_backend()  # before anything imports mujoco
+
+from geotrack.camera import Camera  # noqa: E402
+from geotrack.errors import GeoTrackError  # noqa: E402
+from geotrack.surfaces import (  # noqa: E402
+    Curve,
+    Cylinder,
+    FixedPoint,
+    ImplicitSurface,
+    Plane,
+    SiteConstraint,
+    Sphere,
+    locus_from_dict,
+    locus_to_dict,
+)
+
+__all__ = [
+    "Camera",
+    "GeoTrackError",
+    "Plane",
+    "Sphere",
+    "Cylinder",
+    "ImplicitSurface",
+    "Curve",
+    "FixedPoint",
+    "SiteConstraint",
+    "locus_to_dict",
+    "locus_from_dict",
+]

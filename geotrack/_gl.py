@@ -1,0 +1,49 @@
+"""Choose MuJoCo's off-screen OpenGL backend before ``mujoco`` is first imported.
+
+MuJoCo reads ``MUJOCO_GL`` once, at import. A value the user set is honoured; otherwise
+EGL is preferred (Mesa llvmpipe renders on the CPU without a display) and OSMesa is the
+fallback. Whether the backend really works is only known when a context is made, so
+:func:`gl_context_error` turns that failure into a message naming both backends and the fix.
+"""
+
+import ctypes.util
+import os
+
+__all__ = ["select_backend", "gl_context_error"]
+
+_FIX = (
+    "Off-screen rendering needs EGL (Mesa: Debian package libegl1, with libgl1-mesa-dri) "
+    "or OSMesa (Debian package libosmesa6). Install one, or set MUJOCO_GL=egl or "
+    "MUJOCO_GL=osmesa before starting Python to choose the backend yourself."
+)
+
+
+def select_backend() -> str:
+    """Set ``MUJOCO_GL`` if unset and return the backend in force.
+
+    Returns
+    -------
+    str
+        ``"egl"``, ``"osmesa"`` or the user's own ``MUJOCO_GL`` value.
+    """
+    chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if chosen:
+        return chosen
+    if ctypes.util.find_library("EGL"):
+        chosen = "egl"
+    elif ctypes.util.find_library("OSMesa"):
+        chosen = "osmesa"
+        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+    else:
+        chosen = "egl"  # fails at context creation with gl_context_error's message
+    os.environ["MUJOCO_GL"] = chosen
+    return chosen
+
+
+def gl_context_error(cause: BaseException) -> RuntimeError:
+    """An error explaining that no off-screen OpenGL context could be made."""
+    backend = os.environ.get("MUJOCO_GL", "")
+    return RuntimeError(
+        f"could not create an off-screen OpenGL context with MUJOCO_GL={backend!r} "
+        f"({type(cause).__name__}: {cause}). {_FIX}"
+    )
