@@ -8,6 +8,7 @@ fallback. Whether the backend really works is only known when a context is made,
 
 import ctypes.util
 import os
+import sys
 
 __all__ = ["select_backend", "gl_context_error"]
 
@@ -29,6 +30,9 @@ def select_backend() -> str:
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
     if chosen:
         return chosen
+    if "mujoco" in sys.modules:
+        # too late: mujoco has already bound its (on-screen GLFW) backend
+        return "glfw"
     if ctypes.util.find_library("EGL"):
         chosen = "egl"
     elif ctypes.util.find_library("OSMesa"):
@@ -43,7 +47,13 @@ def select_backend() -> str:
 def gl_context_error(cause: BaseException) -> RuntimeError:
     """An error explaining that no off-screen OpenGL context could be made."""
     backend = os.environ.get("MUJOCO_GL", "")
+    late = (
+        " mujoco was imported before geotrack chose a backend: import geotrack (or "
+        "sim_scenes) first, or set MUJOCO_GL."
+        if not backend
+        else ""
+    )
     return RuntimeError(
         f"could not create an off-screen OpenGL context with MUJOCO_GL={backend!r} "
-        f"({type(cause).__name__}: {cause}). {_FIX}"
+        f"({type(cause).__name__}: {cause}).{late} {_FIX}"
     )
