@@ -1,0 +1,180 @@
+"""Synthetic MuJoCo scenes with exact ground truth for geotrack.
+
+>>> import sim_scenes
+>>> sim_scenes.names()
+['door', 'ski']
+>>> seq = sim_scenes.render("ski", n_frames=10, width=320, height=240)  # doctest: +SKIP
+
+``render`` renders a registered scene (cached in ``$GEOTRACK_CACHE``); ``render_motion``
+renders any body trajectory in any environment MJCF. Both return a :class:`Sequence`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+
+import numpy as np
+
+import geotrack  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
+from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
+from sim_scenes import _cache, _render
+from sim_scenes._scene import Motion, render_motion_impl
+from sim_scenes.sequence import Sequence
+
+__all__ = ["names", "render", "render_motion", "scene_module", "Sequence", "Motion"]
+
+log = logging.getLogger(__name__)
+
+# Registry: scene name -> module (module + MJCF of the same name, see sim_scenes._scene).
+_SCENES = {"door": "sim_scenes.door", "ski": "sim_scenes.ski"}
+_MAX_FRAMES = 10_000
+
+
+def names() -> list[str]:
+    """Names of the registered scenes, sorted."""
+    return sorted(_SCENES)
+
+
+def scene_module(name: str):
+    """The module implementing scene ``name``."""
+    if name not in _SCENES:
+        raise GeoTrackError(f"unknown scene {name!r}; known scenes: {', '.join(names())}")
+    return importlib.import_module(_SCENES[name])
+
+
+def _check_int(name: str, value, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise GeoTrackError(f"{name} must be an integer; got {value!r}")
+    if not low <= value <= high:
+        raise GeoTrackError(f"{name} must be between {low} and {high}; got {value}")
+    return int(value)
+
+
+def render(
+    name: str,
+    *,
+    n_frames: int | None = None,
+    width: int | None = None,
+    height: int | None = None,
+    seed: int = 0,
+    noise_sigma: float = 0.0,
+    shading: bool = True,
+    cache: bool = True,
+) -> Sequence:
+    """Render registered scene ``name`` (see :func:`names`).
+
+    Parameters
+    ----------
+    name : str
+        Scene name, e.g. ``"ski"``.
+    n_frames, width, height : int, optional
+        Defaults per scene (ski: 140 frames, 640x480; door: 100 frames, 640x480).
+    seed : int
+        Seeds the scene's variation (timing, geometry, camera placement) and the noise.
+    noise_sigma : float
+        Standard deviation of additive Gaussian image noise, grey levels (0-255).
+    shading : bool
+        True: ambient + one soft directional light; False: pure albedo (brightness
+        constancy holds exactly).
+    cache : bool
+        Read/write the sequence in ``$GEOTRACK_CACHE`` (default ``~/.cache/geotrack``).
+    """
+    module = scene_module(name)
+    d = module.DEFAULTS
+    n_frames = _check_int(
+        "n_frames", d["n_frames"] if n_frames is None else n_frames, 1, _MAX_FRAMES
+    )
+    width, height = _render.check_size(
+        d["width"] if width is None else width, d["height"] if height is None else height
+    )
+    seed = _check_int("seed", seed, 0, 2**32 - 1)
+    if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
+        raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
+    config = {
+        "scene": name,
+        "seed": seed,
+        "n_frames": n_frames,
+        "width": width,
+        "height": height,
+        "fps": float(d["fps"]),
+        "noise_sigma": float(noise_sigma),
+        "shading": bool(shading),
+    }
+    path = _cache.path_for(config)
+    if cache and path.is_file():
+        try:
+            return Sequence.load(path)
+        except (GeoTrackError, OSError, ValueError, KeyError) as err:
+            log.warning("re-rendering: cached sequence %s is unreadable (%s)", path, err)
+    motion = module.build(n_frames=n_frames, width=width, height=height, fps=d["fps"], seed=seed)
+    seq = render_motion_impl(
+        motion,
+        noise_sigma=noise_sigma,
+        noise_seed=seed,
+        shading=shading,
+        fps=d["fps"],
+        config=config,
+        progress=f"render {name}",
+    )
+    if cache:
+        seq.save(path)
+    return seq
+
+
+def render_motion(
+    scene_xml: str,
+    qpos,
+    camera: Camera,
+    *,
+    body_xml: str | None = None,
+    noise_sigma: float = 0.0,
+    shading: bool = True,
+    env_qpos: dict | None = None,
+    constraints=(),
+    tracked_joints=None,
+    fps: float = 30.0,
+    noise_seed: int = 0,
+) -> Sequence:
+    """Render a body trajectory in an environment.
+
+    Parameters
+    ----------
+    scene_xml : str
+        Environment MJCF. With ``body_xml=None`` it must already contain the body, and
+        the whole model is the "body model" (segmentation labels its bodies).
+    qpos : array_like of shape (T, nq)
+        Trajectory of the model compiled from ``body_xml`` (or ``scene_xml``).
+    camera : geotrack.Camera
+        Static camera; needs fx == fy and the principal point at the image centre.
+    body_xml : str, optional
+        Self-contained body MJCF merged into ``scene_xml`` (names must not clash).
+    noise_sigma : float
+        Gaussian image noise, grey levels; drawn from ``noise_seed``.
+    shading : bool
+        As in :func:`render`.
+    env_qpos : dict of str -> array of shape (T,) or (T, width), optional
+        Trajectories of environment joints by name; others stay at their qpos0.
+    constraints, tracked_joints, fps
+        Stored in the Sequence (tracked_joints default: every body joint).
+    """
+    motion = Motion(
+        scene_xml=scene_xml,
+        body_xml=scene_xml if body_xml is None else body_xml,
+        qpos=qpos,
+        camera=camera,
+        constraints=tuple(constraints),
+        tracked_joints=tuple(tracked_joints or ()),
+        env_qpos=dict(env_qpos or {}),
+    )
+    return render_motion_impl(
+        motion,
+        body_separate=body_xml is not None,
+        noise_sigma=noise_sigma,
+        noise_seed=noise_seed,
+        shading=shading,
+        fps=fps,
+        config={"scene": None, "seed": int(noise_seed)},
+        progress="render",
+    )

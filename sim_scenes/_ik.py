@@ -1,0 +1,239 @@
+"""Inverse kinematics that puts named sites exactly on geometric loci.
+
+Given a reference pose ``q_ref`` (from a scene's key trajectories) and constraints
+``site ∈ locus``, find the pose nearest to ``q_ref`` (in the tangent space of the joints that
+may move) with every constraint residual ``<= tol`` metres and every hinge in its range:
+
+    stage 1:  min_x  |w c(q(x))|² + |Δ(q_ref, q(x))|²       (soft, w = 1e3 per metre)
+    stage 2:  min_x  |c(q(x))|²   from the stage-1 solution   (polish to machine precision)
+
+with ``q(x) = q_init ⊕ x`` (mj_integratePos), bounds from the joint limits, and analytic
+Jacobians from MuJoCo site Jacobians (``mj_jacSite``). Residuals per constraint type:
+surfaces give their signed distance, a Curve two, a FixedPoint three; an optional
+"flat" condition ``(R_site a)·n = 0`` keeps a site axis ``a`` parallel to a plane of normal
+``n`` (the skier's skis lying flat on the slope).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from geotrack import _gl
+
+_gl.select_backend()
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
+
+from geotrack.errors import GeoTrackError  # noqa: E402
+from geotrack.surfaces import Curve, FixedPoint, SiteConstraint  # noqa: E402
+
+__all__ = ["IKStatus", "IKResult", "Flat", "solve_ik"]
+
+log = logging.getLogger(__name__)
+
+_SOFT_WEIGHT = 1e3  # per metre of constraint residual against 1 per rad/m of pose change
+
+
+class IKStatus(enum.Enum):
+    CONVERGED = "every constraint residual <= tol"
+    NOT_CONVERGED = "a constraint residual is above tol (unreachable within joint limits?)"
+
+
+@dataclass(frozen=True)
+class Flat:
+    """Keep the site's local axis ``axis`` (3,) perpendicular to the world ``normal`` (3,)."""
+
+    site: str
+    axis: tuple
+    normal: tuple
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """qpos (nq,), the largest constraint residual (metres, or dimensionless for Flat),
+    status, and function evaluations of both stages."""
+
+    qpos: np.ndarray
+    max_residual: float
+    status: IKStatus
+    evaluations: int
+
+
+class _Problem:
+    def __init__(self, model, q_init, q_ref, constraints, flats, joints):
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.q_init = q_init
+        self.q_ref = q_ref
+        self.constraints = constraints
+        self.flats = flats
+        dofs, lo, hi = [], [], []
+        for name in joints:
+            try:
+                j = model.joint(name)
+            except KeyError as err:
+                known = [model.joint(i).name for i in range(model.njnt)]
+                raise GeoTrackError(
+                    f"IK joint {name!r} is not in the model; known: {known}"
+                ) from err
+            jtype = mujoco.mjtJoint(j.type[0])
+            ndof = {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}.get(jtype, 1)
+            dofs.extend(range(j.dofadr[0], j.dofadr[0] + ndof))
+            if ndof == 1 and j.limited[0]:
+                q0 = q_init[j.qposadr[0]]
+                lo.append(j.range[0] - q0)
+                hi.append(j.range[1] - q0)
+            else:
+                lo.extend([-np.inf] * ndof)
+                hi.extend([np.inf] * ndof)
+        self.dofs = np.asarray(dofs, dtype=int)
+        self.bounds = (np.asarray(lo), np.asarray(hi))
+        self.site_ids = [model.site(c.site).id for c in constraints]
+        self.flat_ids = [model.site(f.site).id for f in flats]
+        self._key = None
+
+    def qpos(self, x):
+        v = np.zeros(self.model.nv)
+        v[self.dofs] = x
+        q = self.q_init.copy()
+        mujoco.mj_integratePos(self.model, q, v, 1.0)
+        return q
+
+    def _forward(self, x):
+        key = x.tobytes()
+        if key != self._key:
+            self.data.qpos[:] = self.qpos(x)
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_comPos(self.model, self.data)
+            self._key = key
+
+    def constraint(self, x):
+        self._forward(x)
+        res = []
+        for c, sid in zip(self.constraints, self.site_ids, strict=True):
+            p = self.data.site_xpos[sid][None]
+            res.extend(_locus_residual(c.surface, p))
+        for f, sid in zip(self.flats, self.flat_ids, strict=True):
+            a = self.data.site_xmat[sid].reshape(3, 3) @ np.asarray(f.axis, float)
+            res.append(a @ np.asarray(f.normal, float))
+        return np.asarray(res)
+
+    def constraint_jac(self, x):
+        self._forward(x)
+        m, d = self.model, self.data
+        rows = []
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        for c, sid in zip(self.constraints, self.site_ids, strict=True):
+            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+            p = d.site_xpos[sid][None]
+            for g in _locus_gradients(c.surface, p):
+                rows.append(g @ jacp[:, self.dofs])
+        for f, sid in zip(self.flats, self.flat_ids, strict=True):
+            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+            a = d.site_xmat[sid].reshape(3, 3) @ np.asarray(f.axis, float)
+            rows.append(np.cross(a, np.asarray(f.normal, float)) @ jacr[:, self.dofs])
+        return np.asarray(rows)
+
+    def regulariser(self, x):
+        v = np.zeros(self.model.nv)
+        mujoco.mj_differentiatePos(self.model, v, 1.0, self.q_ref, self.qpos(x))
+        return v[self.dofs]
+
+
+def _locus_residual(locus, p):
+    if isinstance(locus, FixedPoint):
+        return list(p[0] - locus.point)
+    if isinstance(locus, Curve):
+        return [locus.a.signed_distance(p)[0], locus.b.signed_distance(p)[0]]
+    return [locus.signed_distance(p)[0]]
+
+
+def _locus_gradients(locus, p):
+    if isinstance(locus, FixedPoint):
+        return list(np.eye(3))
+    if isinstance(locus, Curve):
+        return [locus.a.tangent_plane(p)[0][0], locus.b.tangent_plane(p)[0][0]]
+    return [locus.tangent_plane(p)[0][0]]
+
+
+def solve_ik(
+    model: mujoco.MjModel,
+    q_ref: np.ndarray,
+    constraints: Sequence[SiteConstraint],
+    *,
+    joints: Sequence[str],
+    flats: Sequence[Flat] = (),
+    q_init: np.ndarray | None = None,
+    tol: float = 1e-9,
+) -> IKResult:
+    """Pose nearest ``q_ref`` (nq,) that satisfies ``constraints`` and ``flats``.
+
+    Parameters
+    ----------
+    model : mujoco.MjModel
+        The body model; sites named by the constraints must exist.
+    q_ref : ndarray of shape (nq,)
+        Desired pose; joints not in ``joints`` keep its values.
+    constraints : sequence of geotrack.SiteConstraint
+        Site-on-locus conditions (world frame, metres). Weights are ignored: all are exact.
+    joints : sequence of str
+        Joints the solver may move (a free joint moves in all 6 DOF).
+    flats : sequence of Flat
+        Site axes to keep parallel to planes.
+    q_init : ndarray of shape (nq,), optional
+        Starting pose (e.g. the previous frame's solution); defaults to ``q_ref``.
+    tol : float
+        Largest acceptable residual, metres.
+    """
+    q_ref = np.asarray(q_ref, dtype=float)
+    if q_ref.shape != (model.nq,):
+        raise GeoTrackError(f"q_ref must have shape ({model.nq},); got {q_ref.shape}")
+    q_init = q_ref.copy() if q_init is None else np.asarray(q_init, dtype=float).copy()
+    for c in constraints:
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.site) < 0:
+            raise GeoTrackError(f"IK constraint site {c.site!r} is not in the model")
+    # Start inside the joint limits so the bounds below contain x = 0.
+    for j in range(model.njnt):
+        if model.jnt_limited[j] and model.jnt_type[j] in (
+            mujoco.mjtJoint.mjJNT_HINGE,
+            mujoco.mjtJoint.mjJNT_SLIDE,
+        ):
+            a = model.jnt_qposadr[j]
+            q_init[a] = np.clip(q_init[a], *model.jnt_range[j])
+    prob = _Problem(model, q_init, q_ref, list(constraints), list(flats), list(joints))
+    x0 = np.zeros(len(prob.dofs))
+    eye = np.eye(len(x0))
+
+    soft = least_squares(
+        lambda x: np.concatenate([_SOFT_WEIGHT * prob.constraint(x), prob.regulariser(x)]),
+        x0,
+        jac=lambda x: np.vstack([_SOFT_WEIGHT * prob.constraint_jac(x), eye]),
+        bounds=prob.bounds,
+        method="trf",
+        x_scale=1.0,
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        max_nfev=200,
+    )
+    hard = least_squares(
+        prob.constraint,
+        soft.x,
+        jac=prob.constraint_jac,
+        bounds=prob.bounds,
+        method="trf",
+        xtol=1e-15,
+        ftol=1e-15,
+        gtol=1e-15,
+        max_nfev=100,
+    )
+    worst = float(np.max(np.abs(prob.constraint(hard.x)), initial=0.0))
+    status = IKStatus.CONVERGED if worst <= tol else IKStatus.NOT_CONVERGED
+    if status is IKStatus.NOT_CONVERGED:
+        log.warning("IK did not converge: largest residual %.3g > tol %.3g", worst, tol)
+    return IKResult(prob.qpos(hard.x), worst, status, soft.nfev + hard.nfev)

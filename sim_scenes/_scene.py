@@ -1,0 +1,135 @@
+"""What a scene module provides, and how a scene's motion becomes a rendered Sequence.
+
+A scene is a module ``sim_scenes/<name>.py`` with an MJCF file ``<name>.xml`` of its
+environment, exposing
+
+- ``DEFAULTS``: dict with ``n_frames``, ``width``, ``height``, ``fps``;
+- ``build(*, n_frames, width, height, fps, seed) -> Motion``: the body MJCF, the exact
+  body trajectory, the camera, the constraints that hold in every frame.
+
+:func:`render_motion_impl` turns a Motion (or a user's trajectory) into a Sequence.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
+from sim_scenes import _render, body
+from sim_scenes.sequence import Sequence
+
+__all__ = ["Motion", "render_motion_impl", "check_qpos"]
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """A scene's content before rendering.
+
+    Attributes
+    ----------
+    scene_xml : str
+        Environment MJCF (no body, no camera); merged with ``body_xml`` for rendering.
+    body_xml : str
+        The tracked body's self-contained MJCF.
+    qpos : ndarray of shape (T, nq_body)
+        Body-model trajectory.
+    camera : geotrack.Camera
+        The static camera.
+    constraints : tuple of geotrack.SiteConstraint
+    tracked_joints : tuple of str
+    params : dict
+        Scene parameters (JSON-ready) recorded in ``Sequence.config``.
+    env_qpos : dict of str -> ndarray of shape (T,) or (T, width)
+        Trajectories of environment joints (e.g. a door hinge), by joint name.
+    """
+
+    scene_xml: str
+    body_xml: str
+    qpos: np.ndarray
+    camera: Camera
+    constraints: tuple = ()
+    tracked_joints: tuple = ()
+    params: dict = field(default_factory=dict)
+    env_qpos: dict = field(default_factory=dict)
+
+
+def check_qpos(qpos, nq: int, joint_names) -> np.ndarray:
+    """Validate a (T, nq) trajectory of the body model."""
+    arr = np.asarray(qpos, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != nq or arr.shape[0] < 1:
+        raise GeoTrackError(
+            f"qpos must have shape (T, {nq}) for the body model with joints {list(joint_names)} "
+            f"(free joint = 7 numbers); got shape {np.shape(qpos)}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise GeoTrackError("qpos must be finite (found NaN or inf)")
+    return arr
+
+
+def render_motion_impl(
+    motion: Motion,
+    *,
+    body_separate: bool = True,
+    noise_sigma: float = 0.0,
+    noise_seed: int = 0,
+    shading: bool = True,
+    fps: float = 30.0,
+    config: dict | None = None,
+    progress: str | None = None,
+) -> Sequence:
+    """Render ``motion`` into a Sequence (see sim_scenes.render_motion for the arguments)."""
+    if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
+        raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise GeoTrackError(f"fps must be > 0; got {fps!r}")
+    scene_root = body.parse(motion.scene_xml, "scene_xml")
+    body_model = _render.compile_xml(motion.body_xml, "body_xml")
+    joint_names = [body_model.joint(j).name for j in range(body_model.njnt)]
+    qpos = check_qpos(motion.qpos, body_model.nq, joint_names)
+    for c in motion.constraints:
+        if c.site not in [body_model.site(i).name for i in range(body_model.nsite)]:
+            raise GeoTrackError(f"constraint site {c.site!r} is not a site of body_xml")
+    tracked = tuple(motion.tracked_joints) or tuple(joint_names)
+    unknown = [j for j in tracked if j not in joint_names]
+    if unknown:
+        raise GeoTrackError(f"tracked_joints {unknown} are not body joints; known: {joint_names}")
+    if body_separate:
+        full = body.merge(scene_root, body.parse(motion.body_xml, "body_xml"))
+    else:
+        full = scene_root
+    _render.add_camera(full, motion.camera)
+    full_xml = body.to_string(full)
+    scene_model = _render.compile_xml(full_xml, "scene_xml merged with body_xml")
+    _render.set_lighting(scene_model, shading)
+    w, h = motion.camera.width, motion.camera.height
+    with _render.SceneRenderer(scene_model, body_model, w, h) as renderer:
+        frames, depth, seg = renderer.render_all(qpos, motion.env_qpos, progress=progress)
+    rng = np.random.default_rng([int(noise_seed), 0x5EED])
+    frames = _render.add_noise(frames, float(noise_sigma), rng)
+    cfg = {
+        "n_frames": len(qpos),
+        "width": w,
+        "height": h,
+        "fps": float(fps),
+        "noise_sigma": float(noise_sigma),
+        "shading": bool(shading),
+    }
+    cfg.update(config or {})
+    cfg.update(motion.params)
+    return Sequence(
+        frames=frames,
+        qpos=qpos,
+        joint_names=joint_names,
+        fps=fps,
+        camera=motion.camera,
+        body_xml=motion.body_xml,
+        scene_xml=full_xml,
+        constraints=tuple(motion.constraints),
+        tracked_joints=tracked,
+        depth=depth,
+        segmentation=seg,
+        config=cfg,
+    )
