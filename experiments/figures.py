@@ -63,8 +63,14 @@ def method_colors(methods: Sequence[str]) -> dict[str, str]:
 
 def _draw_sticks(ax, pts, bones, color, lw, label=None, **kw):
     for i, (a, b) in enumerate(bones):
-        ax.plot(*np.stack([pts[a], pts[b]]).T, color=color, lw=lw,
-                label=label if i == 0 else None, solid_capstyle="round", **kw)
+        ax.plot(
+            *np.stack([pts[a], pts[b]]).T,
+            color=color,
+            lw=lw,
+            label=label if i == 0 else None,
+            solid_capstyle="round",
+            **kw,
+        )
 
 
 def plot_stick_overlay(ax, frame, uv_true, uv_est, bones, *, title=None, lw=1.6):
@@ -113,8 +119,12 @@ def plot_chronophotograph_3d(ax, pos_true, pos_est, bones, *, every=10, spread=N
         off = k * shift
         _draw_sticks(ax, pos_true[i] + off, bones, TRUE_COLOR, lw, "truth" if k == 0 else None)
         _draw_sticks(ax, pos_est[i] + off, bones, EST_COLOR, lw, "estimate" if k == 0 else None)
-    allpts = np.concatenate([pos_true[t] + np.arange(len(t))[:, None, None] * shift,
-                             pos_est[t] + np.arange(len(t))[:, None, None] * shift]).reshape(-1, 3)
+    allpts = np.concatenate(
+        [
+            pos_true[t] + np.arange(len(t))[:, None, None] * shift,
+            pos_est[t] + np.arange(len(t))[:, None, None] * shift,
+        ]
+    ).reshape(-1, 3)
     allpts = allpts[np.all(np.isfinite(allpts), axis=1)]
     lo, hi = allpts.min(0), allpts.max(0)
     mid, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-3)
@@ -128,8 +138,16 @@ def plot_chronophotograph_3d(ax, pos_true, pos_est, bones, *, every=10, spread=N
     return ax
 
 
-def plot_series_vs_frame(ax, curves: Mapping[str, np.ndarray], *, ylabel, title=None,
-                         colors=None, logy=False, threshold=None):
+def plot_series_vs_frame(
+    ax,
+    curves: Mapping[str, np.ndarray],
+    *,
+    ylabel,
+    title=None,
+    colors=None,
+    logy=False,
+    threshold=None,
+):
     """One line per method of a per-frame quantity.
 
     Parameters
@@ -164,9 +182,16 @@ def _circle(center, radius, n=200):
     return center[0] + radius * np.cos(a), center[1] + radius * np.sin(a)
 
 
-def plot_site_top_view(ax, site_true, sites_est: Mapping[str, np.ndarray], *,
-                       circle_true=None, circles_est: Mapping[str, tuple] | None = None,
-                       colors=None, title=None):
+def plot_site_top_view(
+    ax,
+    site_true,
+    sites_est: Mapping[str, np.ndarray],
+    *,
+    circle_true=None,
+    circles_est: Mapping[str, tuple] | None = None,
+    colors=None,
+    title=None,
+):
     """A constrained site's path seen from above (x, y), with constraint circles.
 
     Parameters
@@ -183,8 +208,13 @@ def plot_site_top_view(ax, site_true, sites_est: Mapping[str, np.ndarray], *,
     if circle_true is not None:
         ax.plot(*_circle(*circle_true), color="k", lw=0.8, ls="-", label="true surface")
     for label, circ in (circles_est or {}).items():
-        ax.plot(*_circle(*circ), color=colors.get(label, "0.5"), lw=0.8, ls=":",
-                label=f"{label} surface")
+        ax.plot(
+            *_circle(*circ),
+            color=colors.get(label, "0.5"),
+            lw=0.8,
+            ls=":",
+            label=f"{label} surface",
+        )
     ax.plot(site_true[:, 0], site_true[:, 1], color="k", lw=2.5, alpha=0.35, label="truth")
     for name, p in sites_est.items():
         ax.plot(p[:, 0], p[:, 1], color=colors.get(name), lw=1.1, label=name)
@@ -198,9 +228,16 @@ def plot_site_top_view(ax, site_true, sites_est: Mapping[str, np.ndarray], *,
     return ax
 
 
-def plot_site_side_view(ax, site_true, sites_est: Mapping[str, np.ndarray], *,
-                        height_true=None, heights_est: Mapping[str, float] | None = None,
-                        colors=None, title=None):
+def plot_site_side_view(
+    ax,
+    site_true,
+    sites_est: Mapping[str, np.ndarray],
+    *,
+    height_true=None,
+    heights_est: Mapping[str, float] | None = None,
+    colors=None,
+    title=None,
+):
     """A constrained site's height z (metres) vs frame, with the constraint plane heights."""
     colors = colors or method_colors(list(sites_est))
     t = np.arange(len(site_true))
@@ -219,8 +256,20 @@ def plot_site_side_view(ax, site_true, sites_est: Mapping[str, np.ndarray], *,
     return ax
 
 
-def plot_error_vs_parameter(ax, x, median, lo=None, hi=None, *, label=None, xlabel, ylabel,
-                            logx=False, color=None, title=None):
+def plot_error_vs_parameter(
+    ax,
+    x,
+    median,
+    lo=None,
+    hi=None,
+    *,
+    label=None,
+    xlabel,
+    ylabel,
+    logx=False,
+    color=None,
+    title=None,
+):
     """A swept parameter vs an error: median line with a min–max band over seeds.
 
     Parameters
@@ -246,8 +295,9 @@ def plot_error_vs_parameter(ax, x, median, lo=None, hi=None, *, label=None, xlab
     return ax
 
 
-def figure_overlays(frames, uv_true, uv_by_method: Mapping[str, np.ndarray], bones, *,
-                    every=20, max_rows=6):
+def figure_overlays(
+    frames, uv_true, uv_by_method: Mapping[str, np.ndarray], bones, *, every=20, max_rows=6
+):
     """Paper Figs. 1–4 analogue: rows = frames every ``every``, columns = methods.
 
     Parameters
@@ -262,19 +312,22 @@ def figure_overlays(frames, uv_true, uv_by_method: Mapping[str, np.ndarray], bon
         idx = np.append(idx, len(frames) - 1)
     h, w = frames.shape[1:3]
     cols = len(uv_by_method)
-    fig, axes = plt.subplots(len(idx), cols, figsize=(2.6 * cols, 2.6 * len(idx) * h / w + 0.4),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        len(idx), cols, figsize=(2.6 * cols, 2.6 * len(idx) * h / w + 0.4), squeeze=False
+    )
     for r, i in enumerate(idx):
         for c, (name, uv) in enumerate(uv_by_method.items()):
-            plot_stick_overlay(axes[r, c], frames[i], uv_true[i], uv[i], bones,
-                               title=f"{name}, frame {i}")
+            plot_stick_overlay(
+                axes[r, c], frames[i], uv_true[i], uv[i], bones, title=f"{name}, frame {i}"
+            )
     axes[0, 0].legend(loc="lower left", fontsize=6, framealpha=0.7)
     fig.tight_layout()
     return fig
 
 
-def figure_chronophotograph(pos_true, pos_by_method: Mapping[str, np.ndarray], bones, *,
-                            every=10, spread=None):
+def figure_chronophotograph(
+    pos_true, pos_by_method: Mapping[str, np.ndarray], bones, *, every=10, spread=None
+):
     """3D chronophotographs, one panel per method, truth vs estimate."""
     n = len(pos_by_method)
     fig = plt.figure(figsize=(4.2 * n, 4.2))

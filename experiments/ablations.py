@@ -1,0 +1,309 @@
+"""Ablations: one setting varied at a time, every other setting as in the main run.
+
+=============  ==========================================================  ===================
+kind           varied                                                      default methods
+=============  ==========================================================  ===================
+weights        every constraint weight w = 1e-2 … 1e4 (log steps; the       constrained,
+               weight is relative to the pixel block, SiteConstraint)      paper-constrained
+noise          image noise σ = 0, 2, 5, 10 grey levels                     gradient, constrained
+shading        Lambertian shading on / off                                 gradient, constrained
+speed          frame stride 1, 2, 3 of the same rendered motion            gradient, constrained
+components     each default-tracker component off in turn (iterations,     gradient, constrained
+               pyramid, reference, robust loss)
+rounds         the section-3 surface estimation, per round                 estimated
+=============  ==========================================================  ===================
+
+A setting with image noise is run with ``seeds`` render seeds; the tables report the
+median and the min–max over seeds (``<metric>``, ``<metric>_min``, ``<metric>_max``).
+Outputs: ``<kind>_<scene>.csv`` (aggregated), ``<kind>_<scene>_runs.csv`` (one row per
+run), ``<kind>_<scene>.png``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+import geotrack
+from experiments import figures as F
+from experiments.io import save_figure, write_csv
+from experiments.runner import evaluate_sequence, subsample
+from geotrack.errors import GeoTrackError
+from geotrack.surfaces import SiteConstraint
+
+__all__ = [
+    "WEIGHTS",
+    "NOISE_SIGMAS",
+    "STRIDES",
+    "COMPONENTS",
+    "METRICS",
+    "run_ablation",
+    "aggregate",
+    "component_overrides",
+]
+
+WEIGHTS = tuple(float(w) for w in np.logspace(-2, 4, 13))
+NOISE_SIGMAS = (0.0, 2.0, 5.0, 10.0)
+STRIDES = (1, 2, 3)
+#: Summary columns every ablation reports.
+METRICS = (
+    "joint_rmse_deg",
+    "mpjpe_mm",
+    "mpjpe_pa_mm",
+    "site_err_mm",
+    "site_parallel_mm",
+    "site_violation_mm",
+    "time_ms_median",
+)
+
+#: Component → the TrackerOptions override that switches it off.
+COMPONENTS = {
+    "iterations": {"iterations": 1},
+    "pyramid": {"pyramid_levels": 1},
+    "reference": {"reference": False, "template_refresh": False},
+    "robust loss": {"robust": False},
+}
+
+_DEFAULT_METHODS = {
+    "weights": ("constrained", "paper-constrained"),
+    "noise": ("gradient", "constrained"),
+    "shading": ("gradient", "constrained"),
+    "speed": ("gradient", "constrained"),
+    "components": ("gradient", "constrained"),
+    "rounds": ("estimated",),
+}
+
+
+def component_overrides(options=None) -> dict[str, dict]:
+    """:data:`COMPONENTS`, checked against the fields of ``options`` (default options)."""
+    fields = {f.name for f in dataclasses.fields(options or geotrack.TrackerOptions())}
+    for name, override in COMPONENTS.items():
+        missing = sorted(set(override) - fields)
+        if missing:
+            raise GeoTrackError(
+                f"ablate components: TrackerOptions has no field(s) {missing} to switch off "
+                f"{name!r}; its fields are {sorted(fields)}"
+            )
+    return dict(COMPONENTS)
+
+
+def aggregate(runs: pd.DataFrame, keys) -> pd.DataFrame:
+    """Median and min–max over seeds of :data:`METRICS`, per ``keys``."""
+    keys = list(keys)
+    cols = [c for c in METRICS if c in runs]
+    g = runs.groupby(keys, sort=False)[cols]
+    med, lo, hi = g.median(), g.min(), g.max()
+    out = med.join(lo.add_suffix("_min")).join(hi.add_suffix("_max"))
+    out["n_seeds"] = g.size()
+    return out.reset_index()
+
+
+def _render(scene, seed, **kw):
+    from experiments.run import render_scene
+
+    return render_scene(scene, seed=seed, **kw)
+
+
+def _seeds(seed: int, seeds: int, noise: float) -> list[int]:
+    return list(range(seed, seed + seeds)) if noise > 0 else [seed]
+
+
+def _rows(results, **tags) -> list[dict]:
+    return [{**tags, **r.summary} for r in results.values()]
+
+
+def _reweighted(seq, w: float):
+    return dataclasses.replace(
+        seq, constraints=tuple(SiteConstraint(c.site, c.surface, w) for c in seq.constraints)
+    )
+
+
+def _sweep(
+    kind,
+    scene,
+    *,
+    seed,
+    seeds,
+    methods,
+    n_frames,
+    width,
+    height,
+    noise_sigma,
+    shading,
+    progress,
+    jobs,
+):
+    """Run the sweep; returns (runs table, parameter column name)."""
+    render = dict(n_frames=n_frames, width=width, height=height, shading=shading)
+    ev = dict(methods=methods, progress=progress, jobs=jobs)
+    rows: list[dict] = []
+    if kind == "weights":
+        for s in _seeds(seed, seeds, noise_sigma):
+            seq = _render(scene, s, noise_sigma=noise_sigma, **render)
+            for w in WEIGHTS:
+                rows += _rows(evaluate_sequence(_reweighted(seq, w), **ev), weight=w, seed=s)
+        return pd.DataFrame(rows), "weight"
+    if kind == "noise":
+        for sigma in NOISE_SIGMAS:
+            for s in _seeds(seed, seeds, sigma):
+                seq = _render(scene, s, noise_sigma=sigma, **render)
+                rows += _rows(evaluate_sequence(seq, **ev), noise_sigma=sigma, seed=s)
+        return pd.DataFrame(rows), "noise_sigma"
+    if kind == "shading":
+        for shade in (True, False):
+            for s in _seeds(seed, seeds, noise_sigma):
+                seq = _render(scene, s, noise_sigma=noise_sigma, **{**render, "shading": shade})
+                rows += _rows(evaluate_sequence(seq, **ev), shading=shade, seed=s)
+        return pd.DataFrame(rows), "shading"
+    if kind == "speed":
+        for s in _seeds(seed, seeds, noise_sigma):
+            full = _render(scene, s, noise_sigma=noise_sigma, **render)
+            for stride in STRIDES:
+                rows += _rows(
+                    evaluate_sequence(subsample(full, stride), **ev), stride=stride, seed=s
+                )
+        return pd.DataFrame(rows), "stride"
+    if kind == "components":
+        overrides = {"none (default)": {}, **component_overrides()}
+        for s in _seeds(seed, seeds, noise_sigma):
+            seq = _render(scene, s, noise_sigma=noise_sigma, **render)
+            for name, ov in overrides.items():
+                res = evaluate_sequence(seq, options_overrides=ov, **ev)
+                rows += _rows(res, component_off=name, override=repr(ov), seed=s)
+        return pd.DataFrame(rows), "component_off"
+    raise GeoTrackError(f"unknown ablation {kind!r}")
+
+
+def _rounds(
+    scene,
+    out: Path,
+    *,
+    seed,
+    methods,
+    n_frames,
+    width,
+    height,
+    noise_sigma,
+    shading,
+    progress,
+    jobs,
+) -> Path:
+    seq = _render(
+        scene,
+        seed,
+        n_frames=n_frames,
+        width=width,
+        height=height,
+        noise_sigma=noise_sigma,
+        shading=shading,
+    )
+    res = evaluate_sequence(seq, methods=methods, progress=progress, jobs=jobs)
+    table = pd.concat([r.surfaces for r in res.values() if len(r.surfaces)], ignore_index=True)
+    if table.empty:
+        raise GeoTrackError(
+            "ablate rounds: no method estimated a surface (use --methods estimated)"
+        )
+    table.insert(0, "scene", scene)
+    path = write_csv(out / f"rounds_{scene}.csv", table, float_format="%.6g")
+    err_cols = [c for c in table if c.endswith(("_deg", "_mm")) and c != "distance_mm"]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    first = table[table["site"] == table["site"].iloc[0]]
+    for method, g in first.groupby("method", sort=False):
+        axes[0].plot(g["round"], g["distance_mm"], marker="o", label=method)
+        for c in err_cols:
+            axes[1].plot(g["round"], g[c], marker="o", label=f"{method}: {c}")
+    axes[0].set_ylabel("trajectory-to-surface distance (mm)")
+    axes[1].set_ylabel("surface error vs truth (deg or mm)")
+    axes[1].set_yscale("log")
+    for ax in axes:
+        ax.set_xlabel("round")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.suptitle(f"{scene}: section-3 surface estimation per round", fontsize=9)
+    fig.tight_layout()
+    save_figure(fig, out / f"rounds_{scene}.png")
+    plt.close(fig)
+    return path
+
+
+def _plot(agg: pd.DataFrame, param: str, scene: str, kind: str):
+    panels = [
+        m for m in ("mpjpe_mm", "joint_rmse_deg", "site_err_mm", "site_violation_mm") if m in agg
+    ]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+    categorical = agg[param].dtype == object or agg[param].dtype == bool
+    labels = list(dict.fromkeys(agg[param]))
+    units = {
+        "mpjpe_mm": "MPJPE (mm)",
+        "joint_rmse_deg": "joint-angle RMSE (deg)",
+        "site_err_mm": "constrained-site error (mm)",
+        "site_violation_mm": "distance to true surface (mm)",
+    }
+    for ax, metric in zip(axes[0], panels, strict=True):
+        for method, g in agg.groupby("method", sort=False):
+            x = [labels.index(v) for v in g[param]] if categorical else g[param].to_numpy()
+            F.plot_error_vs_parameter(
+                ax,
+                x,
+                g[metric].to_numpy(),
+                g[f"{metric}_min"].to_numpy(),
+                g[f"{metric}_max"].to_numpy(),
+                label=method,
+                xlabel=param,
+                ylabel=units[metric],
+                logx=kind == "weights",
+            )
+        if categorical:
+            ax.set_xticks(range(len(labels)), [str(v) for v in labels], rotation=20, fontsize=7)
+        ax.set_yscale("log")
+    fig.suptitle(f"{scene}: {kind} ablation (median, band = min–max over seeds)", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def run_ablation(
+    kind: str,
+    scene: str,
+    *,
+    out,
+    seed=0,
+    seeds=3,
+    methods=None,
+    n_frames=None,
+    width=None,
+    height=None,
+    noise_sigma=0.0,
+    shading=True,
+    progress=True,
+    jobs=1,
+) -> Path:
+    """Run one ablation on one scene; returns the aggregated CSV's path."""
+    out = Path(out)
+    methods = list(methods or _DEFAULT_METHODS[kind])
+    common = dict(
+        seed=seed,
+        methods=methods,
+        n_frames=n_frames,
+        width=width,
+        height=height,
+        noise_sigma=noise_sigma,
+        shading=shading,
+        progress=progress,
+        jobs=jobs,
+    )
+    if kind == "rounds":
+        return _rounds(scene, out, **common)
+    runs, param = _sweep(kind, scene, seeds=seeds, **common)
+    runs.insert(0, "scene", scene)
+    write_csv(out / f"{kind}_{scene}_runs.csv", runs, float_format="%.6g")
+    agg = aggregate(runs, [param, "method"])
+    agg.insert(0, "scene", scene)
+    path = write_csv(out / f"{kind}_{scene}.csv", agg, float_format="%.6g")
+    fig = _plot(agg, param, scene, kind)
+    save_figure(fig, out / f"{kind}_{scene}.png")
+    plt.close(fig)
+    return path

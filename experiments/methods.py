@@ -1,0 +1,316 @@
+"""The registry of tracking methods compared by the experiments.
+
+A method turns a rendered sequence into an estimated ``qpos`` trajectory. It may read only
+what the tracker is allowed to know: the frames, the camera, the body model, the first
+pose ``qpos[0]`` and the constraint description — never the later ground truth. Names
+are stable ids (they are column values in every results table).
+
+Adding a method is one line::
+
+    register(Method("klt", "KLT features + IK", _baseline("klt")))
+
+``Method.fn(ctx) -> MethodOutput``; ``ctx.callback(frame_index, run=0)`` must be called after
+every frame (it drives the progress bar; ``run`` counts repeated passes over the video).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import geotrack
+from geotrack.errors import GeoTrackError
+from geotrack.surfaces import Curve, SiteConstraint, locus_to_dict
+
+__all__ = [
+    "MethodContext",
+    "MethodOutput",
+    "Method",
+    "METHODS",
+    "register",
+    "get_methods",
+    "site_groups",
+    "surface_family",
+    "true_locus",
+]
+
+
+@dataclass(frozen=True)
+class MethodContext:
+    """Everything a method may use.
+
+    Attributes
+    ----------
+    frames : ndarray of shape (T, H, W, 3) uint8
+    camera : geotrack.Camera
+    model : geotrack.BodyModel
+    q0 : ndarray of shape (nq,)
+        The first pose (the only ground truth a tracker reads).
+    constraints : tuple of geotrack.SiteConstraint
+        The scene's known constraint description.
+    callback : callable(frame_index, run=0) or None
+    weight_scale : float
+        Multiplies every constraint weight (the weight ablation).
+    options_overrides : dict
+        ``dataclasses.replace`` keyword arguments applied to the method's TrackerOptions
+        (the component ablation).
+    """
+
+    frames: np.ndarray
+    camera: Any
+    model: Any
+    q0: np.ndarray
+    constraints: tuple
+    callback: Callable[..., None] | None = None
+    weight_scale: float = 1.0
+    options_overrides: dict = field(default_factory=dict)
+
+    def scaled_constraints(self, constraints=None) -> tuple:
+        cons = self.constraints if constraints is None else constraints
+        return tuple(SiteConstraint(c.site, c.surface, c.weight * self.weight_scale) for c in cons)
+
+    def options(self, base):
+        if not self.options_overrides:
+            return base
+        names = {f.name for f in dataclasses.fields(base)}
+        unknown = sorted(set(self.options_overrides) - names)
+        if unknown:
+            raise GeoTrackError(
+                f"TrackerOptions has no field(s) {unknown}; its fields are {sorted(names)}"
+            )
+        return dataclasses.replace(base, **self.options_overrides)
+
+
+@dataclass(frozen=True)
+class MethodOutput:
+    """What a method returns.
+
+    Attributes
+    ----------
+    qpos : ndarray of shape (T, nq)
+    seconds : ndarray of shape (T,)
+        Wall-clock time per frame (frame 0, the given pose, may be 0).
+    status : tuple of str, length T
+        Per-frame solver status names ("" where a method has none).
+    iterations : ndarray of shape (T,), int (−1 where a method has none)
+    surfaces : tuple of dict
+        For surface-estimating methods: one dict per (site, round) with keys ``site``,
+        ``round``, ``distance_m`` and ``surface`` (a geotrack locus); else empty.
+    """
+
+    qpos: np.ndarray
+    seconds: np.ndarray
+    status: tuple
+    iterations: np.ndarray
+    surfaces: tuple = ()
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    description: str
+    fn: Callable[[MethodContext], MethodOutput]
+
+
+METHODS: dict[str, Method] = {}
+
+
+def register(method: Method) -> Method:
+    """Add ``method`` to :data:`METHODS` (names must be unique)."""
+    if method.name in METHODS:
+        raise GeoTrackError(f"method {method.name!r} is already registered")
+    METHODS[method.name] = method
+    return method
+
+
+def get_methods(names=None) -> list[Method]:
+    """The methods called ``names`` (all registered ones if None), in the order given."""
+    if names is None:
+        return list(METHODS.values())
+    unknown = [n for n in names if n not in METHODS]
+    if unknown:
+        raise GeoTrackError(f"unknown method(s) {unknown}; valid methods are {', '.join(METHODS)}")
+    return [METHODS[n] for n in names]
+
+
+def _from_track(result, surfaces=()) -> MethodOutput:
+    diags = result.diagnostics
+    return MethodOutput(
+        qpos=np.asarray(result.qpos, dtype=float),
+        seconds=np.array([float(getattr(d, "seconds", np.nan)) for d in diags]),
+        status=tuple(
+            getattr(getattr(d, "status", ""), "name", str(getattr(d, "status", ""))) for d in diags
+        ),
+        iterations=np.array([int(getattr(d, "iterations", -1)) for d in diags]),
+        surfaces=tuple(surfaces),
+    )
+
+
+def _tracker(options: Callable[[], Any], use_constraints: bool):
+    def fn(ctx: MethodContext) -> MethodOutput:
+        cons = ctx.scaled_constraints() if use_constraints else ()
+        result = geotrack.track(
+            ctx.frames,
+            ctx.camera,
+            ctx.model,
+            ctx.q0,
+            constraints=cons,
+            options=ctx.options(options()),
+            callback=ctx.callback,
+        )
+        return _from_track(result)
+
+    return fn
+
+
+# -- section 3: surfaces estimated during tracking ---------------------------------------
+
+
+def site_groups(constraints) -> dict[str, list]:
+    """Constraints grouped by site name, in first-appearance order."""
+    groups: dict[str, list] = {}
+    for c in constraints:
+        groups.setdefault(c.site, []).append(c)
+    return groups
+
+
+def surface_family(loci) -> str:
+    """The estimate_surface family whose shape matches a site's true loci.
+
+    One Plane → "plane", one Sphere → "sphere", one Cylinder → "cylinder", a Cylinder and
+    a Plane (the door handle's arc) or a Curve of them → "circle".
+    """
+    flat = []
+    for locus in loci:
+        flat.extend([locus.a, locus.b] if isinstance(locus, Curve) else [locus])
+    kinds = sorted(type(s).__name__ for s in flat)
+    families = {
+        ("Plane",): "plane",
+        ("Sphere",): "sphere",
+        ("Cylinder",): "cylinder",
+        ("Cylinder", "Plane"): "circle",
+    }
+    if tuple(kinds) not in families:
+        raise GeoTrackError(
+            f"no surface family for constraint loci {kinds}; expected one Plane, Sphere or "
+            f"Cylinder, or a Cylinder with a Plane"
+        )
+    return families[tuple(kinds)]
+
+
+def true_locus(loci):
+    """One locus for a site's list of loci (two surfaces → their Curve)."""
+    if len(loci) == 1:
+        return loci[0]
+    if len(loci) == 2:
+        return Curve(loci[0], loci[1])
+    raise GeoTrackError(f"a site with {len(loci)} constraint loci is not supported (1 or 2)")
+
+
+def _as_constraints(site: str, surface, weight: float) -> tuple:
+    """SiteConstraint(s) for an estimated surface: a Curve is applied as its two surfaces."""
+    if isinstance(surface, Curve):
+        return (SiteConstraint(site, surface.a, weight), SiteConstraint(site, surface.b, weight))
+    return (SiteConstraint(site, surface, weight),)
+
+
+def _estimated(ctx: MethodContext) -> MethodOutput:
+    """Default tracker + surfaces estimated by geotrack.estimate_surface (section 3).
+
+    Sites on the same true locus (the skier's four ski points on one slope) share one
+    estimated surface, fitted to the union of their trajectories; the family (plane,
+    circle, ...) is the only thing taken from the constraint description, the start is a
+    gradient-only run. Several such groups are estimated one after the other, each with
+    the surfaces estimated before as known constraints; the last group's final track is
+    the method's result. The time per frame is the total over all runs / T.
+    """
+    from geotrack.estimate import estimate_surface
+
+    groups: dict[str, list] = {}
+    for site, cons in site_groups(ctx.constraints).items():
+        key = repr([locus_to_dict(c.surface) for c in cons])
+        groups.setdefault(key, []).append((site, cons))
+    options = ctx.options(geotrack.TrackerOptions())
+    rounds: list[dict] = []
+    known: tuple = ()
+    result = None
+    t0 = time.perf_counter()
+    for members in groups.values():
+        sites = tuple(site for site, _ in members)
+        loci = [c.surface for c in members[0][1]]
+        weight = float(np.mean([c.weight for _, cons in members for c in cons])) * ctx.weight_scale
+        callback = None if ctx.callback is None else (lambda run, i: ctx.callback(i, run))
+        est = estimate_surface(
+            ctx.frames,
+            ctx.camera,
+            ctx.model,
+            ctx.q0,
+            site=sites if len(sites) > 1 else sites[0],
+            family=surface_family(loci),
+            weight=weight,
+            options=options,
+            constraints=known,
+            callback=callback,
+        )
+        for r in est.rounds:
+            for site in sites:
+                rounds.append(
+                    {
+                        "site": site,
+                        "round": r.index,
+                        "distance_m": r.mean_distance_m,
+                        "max_distance_m": r.max_distance_m,
+                        "surface": r.surface,
+                        "best": r.index == est.best_round,
+                        "status": est.status.name,
+                    }
+                )
+        if est.surface is not None:
+            known = known + tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
+        result = est.track
+    out = _from_track(result, rounds)
+    total = time.perf_counter() - t0
+    return dataclasses.replace(out, seconds=np.full(len(out.qpos), total / len(out.qpos)))
+
+
+register(
+    Method(
+        "paper-gradient",
+        "paper's literal method (TrackerOptions.paper()), gradient constraint only",
+        _tracker(lambda: geotrack.TrackerOptions.paper(), False),
+    )
+)
+register(
+    Method(
+        "paper-constrained",
+        "paper's literal method + the scene's constraints (eq. 9)",
+        _tracker(lambda: geotrack.TrackerOptions.paper(), True),
+    )
+)
+register(
+    Method(
+        "gradient",
+        "robust default tracker, gradient constraint only",
+        _tracker(lambda: geotrack.TrackerOptions(), False),
+    )
+)
+register(
+    Method(
+        "constrained",
+        "robust default tracker + the scene's known constraints",
+        _tracker(lambda: geotrack.TrackerOptions(), True),
+    )
+)
+register(
+    Method(
+        "estimated",
+        "robust default tracker + surfaces estimated during tracking "
+        "(section 3, from a gradient-only start)",
+        _estimated,
+    )
+)
