@@ -1,0 +1,475 @@
+"""Flow-then-fit trackers: what a user would pick instead of the gradient constraint.
+
+Both trackers follow the same loop as :func:`geotrack.track` and return its
+:class:`~geotrack.tracker.TrackResult`; only the image measurement differs:
+
+- :func:`track_flow` (dense): optical flow from frame t − 1 to frame t (DIS or Farneback,
+  :mod:`geotrack.baselines.flow`) sampled at the model pixels visible at the pose estimated
+  for t − 1 (the tracker's :class:`~geotrack.visibility.ModelRenderer`); the pose is fitted
+  to the flow's end points (:mod:`geotrack.baselines.fit`).
+- :func:`track_klt` (sparse): Shi–Tomasi corners inside the rendered model mask, tracked by
+  pyramidal Lucas–Kanade with a forward–backward check (:mod:`geotrack.baselines.klt`).
+  Each corner is attached once, when detected, to the model surface point under it at the
+  pose estimated then, and the pose of every frame is fitted to where the corners are.
+  Corners are dropped when lost, occluded at the fitted pose or left with a fit residual
+  above ``outlier_px``, and re-detected when fewer than ``refresh_fraction`` survive.
+
+With constraints, the fit stacks the constraint rows of eq. (8) under the flow rows with
+the weight normalisation of eq. (9), exactly as the tracker does for the gradient rows.
+Neither tracker reads ground truth beyond the first pose.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+
+import numpy as np
+
+from geotrack.baselines.fit import FitOptions, fit_to_targets
+from geotrack.baselines.flow import DENSE_METHODS, dense_flow, to_gray
+from geotrack.baselines.klt import KLTOptions, detect_features, track_features
+from geotrack.body_model import BodyModel
+from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
+from geotrack.gradients import sample
+from geotrack.surfaces import SiteConstraint
+from geotrack.tracker import (
+    FrameDiagnostics,
+    FrameStatus,
+    TrackResult,
+    TrackStatus,
+    _check_constraints,
+    _check_frames,
+)
+from geotrack.visibility import ModelPoints, ModelRenderer
+
+__all__ = [
+    "FlowFitOptions",
+    "KLTFitOptions",
+    "FlowFrameDiagnostics",
+    "track_flow",
+    "track_klt",
+    "BASELINES",
+]
+
+log = logging.getLogger("geotrack")
+
+
+def _check_common(options, erosion_px, min_points_fraction, max_frame_motion, name):
+    if not isinstance(options, FitOptions):
+        raise GeoTrackError(f"{name}.fit must be FitOptions; got {type(options).__name__}")
+    if not (isinstance(erosion_px, int) and erosion_px >= 0):
+        raise GeoTrackError(f"{name}.erosion_px must be an int >= 0; got {erosion_px!r}")
+    if not 0 <= min_points_fraction <= 1:
+        raise GeoTrackError(
+            f"{name}.min_points_fraction must be in [0, 1]; got {min_points_fraction!r}"
+        )
+    if not max_frame_motion > 0:
+        raise GeoTrackError(f"{name}.max_frame_motion must be > 0; got {max_frame_motion!r}")
+
+
+@dataclass(frozen=True)
+class FlowFitOptions:
+    """Dense flow-then-fit settings.
+
+    Attributes
+    ----------
+    method : str
+        Dense flow, one of ``geotrack.baselines.flow.DENSE_METHODS``.
+    fit : FitOptions
+        The pose fit (iterations, Huber loss, damping).
+    erosion_px : int
+        Pixels eroded from each geom's mask: 2 keeps every sampled flow vector at least
+        2 px from a silhouette (DIS's 8 px patches and Farneback's window mix the
+        background's motion into the border pixels; the tracker's default is 1).
+    point_stride : int
+        Sample the flow at every ``point_stride``-th model pixel in rows and columns.
+    min_points_fraction : float
+        A frame with fewer model points than this fraction of the first frame's is
+        FEW_POINTS (as ``TrackerOptions.min_points_fraction``).
+    max_frame_motion : float
+        A frame whose update exceeds this (rad or m) is DIVERGED and held at the previous
+        pose (as ``TrackerOptions.max_frame_motion``).
+    """
+
+    method: str = "dis-medium"
+    fit: FitOptions = field(default_factory=FitOptions)
+    erosion_px: int = 2
+    point_stride: int = 1
+    min_points_fraction: float = 0.2
+    max_frame_motion: float = 1.0
+
+    def __post_init__(self):
+        if self.method not in DENSE_METHODS:
+            raise GeoTrackError(
+                f"FlowFitOptions.method {self.method!r} is unknown; expected one of "
+                f"{', '.join(DENSE_METHODS)} (sparse KLT is track_klt)"
+            )
+        if not (isinstance(self.point_stride, int) and self.point_stride >= 1):
+            raise GeoTrackError(
+                f"FlowFitOptions.point_stride must be an int >= 1; got {self.point_stride!r}"
+            )
+        _check_common(
+            self.fit,
+            self.erosion_px,
+            self.min_points_fraction,
+            self.max_frame_motion,
+            "FlowFitOptions",
+        )
+
+
+@dataclass(frozen=True)
+class KLTFitOptions:
+    """Sparse KLT-then-fit settings.
+
+    Attributes
+    ----------
+    klt : KLTOptions
+        Detection and Lucas–Kanade settings.
+    fit : FitOptions
+    erosion_px : int
+        Corners are detected only in the eroded model mask (as FlowFitOptions).
+    outlier_px : float
+        A corner whose fit residual exceeds this many pixels is dropped after the frame:
+        it has slipped off its model point (3 px is 3× the Huber threshold).
+    depth_tolerance_m : float
+        A corner stays visible while the rendered depth at its pixel is within this of
+        its model point (as ``TrackerOptions.depth_tolerance_m``).
+    min_points_fraction, max_frame_motion : float
+        As in FlowFitOptions, relative to the first frame's corner count.
+    """
+
+    klt: KLTOptions = field(default_factory=KLTOptions)
+    fit: FitOptions = field(default_factory=FitOptions)
+    erosion_px: int = 2
+    outlier_px: float = 3.0
+    depth_tolerance_m: float = 0.01
+    min_points_fraction: float = 0.2
+    max_frame_motion: float = 1.0
+
+    def __post_init__(self):
+        if not isinstance(self.klt, KLTOptions):
+            raise GeoTrackError(
+                f"KLTFitOptions.klt must be KLTOptions; got {type(self.klt).__name__}"
+            )
+        for name in ("outlier_px", "depth_tolerance_m"):
+            if not getattr(self, name) > 0:
+                raise GeoTrackError(
+                    f"KLTFitOptions.{name} must be > 0; got {getattr(self, name)!r}"
+                )
+        _check_common(
+            self.fit,
+            self.erosion_px,
+            self.min_points_fraction,
+            self.max_frame_motion,
+            "KLTFitOptions",
+        )
+
+
+@dataclass(frozen=True)
+class FlowFrameDiagnostics(FrameDiagnostics):
+    """:class:`~geotrack.tracker.FrameDiagnostics` of a flow-then-fit frame.
+
+    ``residual`` is the RMS fit residual of the model points, **pixels** (not brightness);
+    ``n_points`` the points (flow samples or KLT corners) fitted; ``seconds`` the whole
+    frame. ``flow_seconds`` is the part spent in optical flow (dense flow, or KLT
+    detection + tracking); the rest is rendering the model and the fit.
+    """
+
+    flow_seconds: float = float("nan")
+
+
+def _validate(frames, camera, model, q0, constraints, options, cls):
+    if not isinstance(camera, Camera):
+        raise GeoTrackError(f"camera must be a geotrack.Camera; got {type(camera).__name__}")
+    if not isinstance(model, BodyModel):
+        raise GeoTrackError(
+            f"model must be a geotrack.BodyModel; got {type(model).__name__}. "
+            "Build one with geotrack.BodyModel.from_xml(xml)."
+        )
+    options = cls() if options is None else options
+    if not isinstance(options, cls):
+        raise GeoTrackError(f"options must be {cls.__name__}; got {type(options).__name__}")
+    frames = _check_frames(frames, camera)
+    q0 = model.check_qpos(q0, "q0")
+    return frames, q0, _check_constraints(constraints, model), options
+
+
+def _constraint_distance(model: BodyModel, q, constraints) -> float:
+    """Largest distance of a constrained site from its locus, metres (NaN without)."""
+    if not constraints:
+        return float("nan")
+    p = model.site_positions(q, [c.site for c in constraints])
+    return float(max(c.surface.distance(p[i : i + 1])[0] for i, c in enumerate(constraints)))
+
+
+def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray, FrameStatus]:
+    """The frame's pose and status from a fit (the tracker's FrameStatus rules)."""
+    if not fit.ok:
+        return q_prev, FrameStatus.NON_FINITE
+    if np.max(np.abs(model.difference(fit.qpos, q_prev)), initial=0.0) > options.max_frame_motion:
+        return q_prev, FrameStatus.DIVERGED
+    if n_points < options.min_points_fraction * n_first:
+        return fit.qpos, FrameStatus.FEW_POINTS
+    return fit.qpos, FrameStatus.OK
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
+
+
+def _finish(qs, diags) -> TrackResult:
+    bad = [d.status is not FrameStatus.OK for d in diags]
+    overall = TrackStatus.LOST if bad[-1] else TrackStatus.DEGRADED if any(bad) else TrackStatus.OK
+    return TrackResult(qs, tuple(diags), overall)
+
+
+def track_flow(
+    frames,
+    camera: Camera,
+    model: BodyModel,
+    q0,
+    *,
+    constraints: Sequence[SiteConstraint] = (),
+    options: FlowFitOptions | None = None,
+    callback: Callable[[int], None] | None = None,
+) -> TrackResult:
+    """Dense optical flow between consecutive frames, then a model fit per frame.
+
+    Parameters
+    ----------
+    frames : ndarray of shape (T, H, W, 3) or (T, H, W), uint8 or float brightness in [0, 1]
+    camera : Camera, calibrated, of size W x H
+    model : BodyModel, only its tracked joints move
+    q0 : ndarray of shape (nq,), the pose in frame 0
+    constraints : sequence of SiteConstraint, stacked as in eq. (9)
+    options : FlowFitOptions, default ``FlowFitOptions()`` (DIS medium)
+    callback : callable, called with each frame index after that frame is done
+
+    Returns
+    -------
+    TrackResult
+        With :class:`FlowFrameDiagnostics` per frame.
+    """
+    frames, q0, constraints, options = _validate(
+        frames, camera, model, q0, constraints, options, FlowFitOptions
+    )
+    flow_fn = dense_flow(options.method)
+    renderer = ModelRenderer(model, camera)
+    try:
+        return _track_flow(
+            frames, camera, model, q0, constraints, options, flow_fn, renderer, callback
+        )
+    finally:
+        renderer.close()
+
+
+def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, renderer, callback):
+    T = len(frames)
+    qs = np.zeros((T, model.nq))
+    start = time.perf_counter()
+    qs[0] = model.clip(q0)
+    gray_prev = to_gray(frames[0])
+    n_first = len(
+        renderer.visible_points(qs[0], erosion_px=options.erosion_px, stride=options.point_stride)[
+            0
+        ]
+    )
+    diags = [
+        FlowFrameDiagnostics(
+            0,
+            0.0,
+            n_first,
+            _constraint_distance(model, qs[0], constraints),
+            FrameStatus.OK,
+            time.perf_counter() - start,
+            0.0,
+        )
+    ]
+    if callback is not None:
+        callback(0)
+    for t in range(1, T):
+        start = time.perf_counter()
+        gray = to_gray(frames[t])
+        flow = flow_fn(gray_prev, gray)
+        flow_seconds = time.perf_counter() - start
+        points, uv, *_ = renderer.visible_points(
+            qs[t - 1], erosion_px=options.erosion_px, stride=options.point_stride
+        )
+        targets = uv + sample(flow, uv)
+        fit = fit_to_targets(model, camera, qs[t - 1], points, targets, constraints, options.fit)
+        qs[t], status = _accept(model, qs[t - 1], fit, len(points), n_first, options)
+        if status is not FrameStatus.OK:
+            log.warning("frame %d: %s", t, status.value)
+        diags.append(
+            FlowFrameDiagnostics(
+                fit.iterations,
+                _rms(fit.residuals_px),
+                len(points),
+                _constraint_distance(model, qs[t], constraints),
+                status,
+                time.perf_counter() - start,
+                flow_seconds,
+            )
+        )
+        gray_prev = gray
+        if callback is not None:
+            callback(t)
+    return _finish(qs, diags)
+
+
+def track_klt(
+    frames,
+    camera: Camera,
+    model: BodyModel,
+    q0,
+    *,
+    constraints: Sequence[SiteConstraint] = (),
+    options: KLTFitOptions | None = None,
+    callback: Callable[[int], None] | None = None,
+) -> TrackResult:
+    """Sparse KLT corners on the model, then a model fit per frame.
+
+    Parameters are those of :func:`track_flow`, with ``options`` a :class:`KLTFitOptions`.
+
+    Returns
+    -------
+    TrackResult
+        With :class:`FlowFrameDiagnostics` per frame (``n_points`` = corners fitted).
+    """
+    frames, q0, constraints, options = _validate(
+        frames, camera, model, q0, constraints, options, KLTFitOptions
+    )
+    renderer = ModelRenderer(model, camera)
+    try:
+        return _track_klt(frames, camera, model, q0, constraints, options, renderer, callback)
+    finally:
+        renderer.close()
+
+
+class _Corners:
+    """KLT corners (u, v) in the current frame and the model points they are attached to."""
+
+    def __init__(self, uv: np.ndarray, points: ModelPoints):
+        self.uv = uv
+        self.points = points
+
+    def keep(self, mask: np.ndarray) -> None:
+        self.uv = self.uv[mask]
+        self.points = self.points.subset(mask)
+
+    def __len__(self) -> int:
+        return len(self.uv)
+
+
+def _visible(model, camera, q, points: ModelPoints, geom, depth, tol) -> np.ndarray:
+    """(N,) bool: points unoccluded at pose q (rendered geom and depth at their pixel)."""
+    xpos, xmat = model.body_poses(q)
+    pc = camera.to_camera(points.world(xpos, xmat))
+    uv = camera.project_camera(pc)
+    iu = np.rint(uv[:, 0]).astype(int)
+    iv = np.rint(uv[:, 1]).astype(int)
+    ok = (pc[:, 2] > 0) & (iu >= 0) & (iv >= 0) & (iu < camera.width) & (iv < camera.height)
+    iu, iv = np.clip(iu, 0, camera.width - 1), np.clip(iv, 0, camera.height - 1)
+    return ok & (geom[iv, iu] == points.geom) & (np.abs(depth[iv, iu] - pc[:, 2]) < tol)
+
+
+def _refresh(
+    corners: _Corners, gray, q, renderer, options: KLTFitOptions
+) -> tuple[_Corners, float]:
+    """Drop occluded corners; detect and attach new ones if too few survive.
+
+    Returns the corners and the seconds spent in corner detection."""
+    model, camera = renderer.body, renderer.camera
+    points, uv, _, geom, depth = renderer.visible_points(q, erosion_px=options.erosion_px)
+    if len(corners):
+        corners.keep(
+            _visible(model, camera, q, corners.points, geom, depth, options.depth_tolerance_m)
+        )
+    klt = options.klt
+    if len(corners) >= klt.refresh_fraction * klt.max_features or len(points) == 0:
+        return corners, 0.0
+    start = time.perf_counter()
+    index = np.full(geom.shape, -1, int)
+    index[uv[:, 1].astype(int), uv[:, 0].astype(int)] = np.arange(len(points))
+    new = detect_features(gray, index >= 0, corners.uv, klt, klt.max_features - len(corners))
+    hit = index[np.rint(new[:, 1]).astype(int), np.rint(new[:, 0]).astype(int)]
+    hit = hit[hit >= 0]
+    seconds = time.perf_counter() - start
+    return _Corners(
+        np.concatenate([corners.uv, uv[hit].astype(np.float32)]),
+        ModelPoints.concatenate([corners.points, points.subset(hit)]),
+    ), seconds
+
+
+def _track_klt(frames, camera, model, q0, constraints, options, renderer, callback):
+    T = len(frames)
+    qs = np.zeros((T, model.nq))
+    start = time.perf_counter()
+    qs[0] = model.clip(q0)
+    gray_prev = to_gray(frames[0])
+    empty = ModelPoints(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
+    corners, detect_seconds = _refresh(
+        _Corners(np.zeros((0, 2), np.float32), empty), gray_prev, qs[0], renderer, options
+    )
+    n_first = len(corners)
+    diags = [
+        FlowFrameDiagnostics(
+            0,
+            0.0,
+            n_first,
+            _constraint_distance(model, qs[0], constraints),
+            FrameStatus.OK,
+            time.perf_counter() - start,
+            detect_seconds,
+        )
+    ]
+    if callback is not None:
+        callback(0)
+    for t in range(1, T):
+        start = time.perf_counter()
+        gray = to_gray(frames[t])
+        tracked, ok = track_features(gray_prev, gray, corners.uv, options.klt)
+        corners.uv = tracked
+        corners.keep(ok)
+        flow_seconds = time.perf_counter() - start
+        fit = fit_to_targets(
+            model, camera, qs[t - 1], corners.points, corners.uv, constraints, options.fit
+        )
+        qs[t], status = _accept(model, qs[t - 1], fit, len(corners), n_first, options)
+        if status is not FrameStatus.OK:
+            log.warning("frame %d: %s", t, status.value)
+        n_fit = len(corners)
+        residual = _rms(fit.residuals_px)
+        if status in (FrameStatus.OK, FrameStatus.FEW_POINTS):
+            corners.keep(fit.residuals_px <= options.outlier_px)
+        corners, detect_seconds = _refresh(corners, gray, qs[t], renderer, options)
+        flow_seconds += detect_seconds
+        diags.append(
+            FlowFrameDiagnostics(
+                fit.iterations,
+                residual,
+                n_fit,
+                _constraint_distance(model, qs[t], constraints),
+                status,
+                time.perf_counter() - start,
+                flow_seconds,
+            )
+        )
+        gray_prev = gray
+        if callback is not None:
+            callback(t)
+    return _finish(qs, diags)
+
+
+BASELINES: dict[str, Callable[..., TrackResult]] = {
+    **{m: partial(track_flow, options=FlowFitOptions(method=m)) for m in DENSE_METHODS},
+    "klt": track_klt,
+}
+"""Method id → ``fn(frames, camera, model, q0, *, constraints=(), callback=None)``.
+
+Pass the scene's constraints for the constrained variant; ``()`` for flow-only."""
