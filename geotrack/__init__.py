@@ -11,6 +11,7 @@ from geotrack import _gl
 
 _gl.select_backend()  # before anything imports mujoco
 
+from geotrack.body_model import BodyModel  # noqa: E402
 from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.surfaces import (  # noqa: E402
@@ -24,8 +25,17 @@ from geotrack.surfaces import (  # noqa: E402
     locus_from_dict,
     locus_to_dict,
 )
+from geotrack.tracker import (  # noqa: E402
+    FrameDiagnostics,
+    FrameStatus,
+    TrackerOptions,
+    TrackResult,
+    TrackStatus,
+    track,
+)
 
 __all__ = [
+    "BodyModel",
     "Camera",
     "GeoTrackError",
     "Plane",
@@ -37,4 +47,10 @@ __all__ = [
     "SiteConstraint",
     "locus_to_dict",
     "locus_from_dict",
+    "track",
+    "TrackerOptions",
+    "TrackResult",
+    "FrameDiagnostics",
+    "FrameStatus",
+    "TrackStatus",
 ]

@@ -1,0 +1,83 @@
+"""Linear rows of eq. (9): one gradient row per model pixel (eqs. 2–4) and the rows of the
+geometric constraints (eq. 8, sec. 2.3).
+
+A model point p on body b, world frame, is at ``x = R p + t`` in the camera frame. Its
+image velocity obeys ``Gᵀ ẋ = −E_t`` (eq. 2) with
+
+    G = ( f_x E_X / z,  f_y E_Y / z,  −(X E_X + Y E_Y) / z ),   X = u − c_x,  Y = v − c_y,
+
+(the paper's f and X = f x / z, Y = f y / z measured from the principal point), and
+``ẋ = R ṗ = R J q̇`` (eq. 3), so each pixel gives the row ``Gᵀ R J`` (eq. 4).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geotrack.body_model import BodyModel
+from geotrack.camera import Camera
+
+__all__ = ["gradient_vectors", "pixel_rows", "constraint_rows"]
+
+
+def gradient_vectors(camera: Camera, points_cam, ex, ey) -> np.ndarray:
+    """G of eq. (2) for camera-frame points (N, 3), metres, and image gradients
+    ``ex``, ``ey`` (N,), brightness per pixel. Returns (N, 3), brightness per metre."""
+    p = np.asarray(points_cam, dtype=float)
+    z = p[:, 2]
+    X = camera.fx * p[:, 0] / z  # = u − c_x
+    Y = camera.fy * p[:, 1] / z  # = v − c_y
+    return np.stack([camera.fx * ex / z, camera.fy * ey / z, -(X * ex + Y * ey) / z], 1)
+
+
+def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
+    """Rows ``Gᵀ R J`` of eq. (4), shape (N, n_dofs).
+
+    Parameters
+    ----------
+    G : ndarray of shape (N, 3), from :func:`gradient_vectors`
+    R : ndarray of shape (3, 3), world-to-camera rotation
+    bodies : ndarray of shape (N,), int, body id of each point
+    points_world : ndarray of shape (N, 3), metres, world frame
+    xpos, jacp, jacr : per-body origins (nbody, 3) and Jacobians (nbody, 3, n_dofs) from
+        :meth:`BodyModel.body_jacobians`
+
+    Notes
+    -----
+    With ``J = jacp_b − skew(p − xpos_b) jacr_b`` and ``g = Rᵀ G`` (world frame),
+    ``gᵀ J = gᵀ jacp_b − (g × (p − xpos_b))ᵀ jacr_b``; evaluated per body, so the cost is
+    a few matrix products instead of an (N, 3, n_dofs) array.
+    """
+    g = np.asarray(G, dtype=float) @ R
+    gxr = np.cross(g, np.asarray(points_world) - xpos[bodies])
+    rows = np.empty((len(g), jacp.shape[2]))
+    for b in np.unique(bodies):
+        sel = bodies == b
+        rows[sel] = g[sel] @ jacp[b] - gxr[sel] @ jacr[b]
+    return rows
+
+
+def constraint_rows(
+    body: BodyModel, qpos, constraints
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unweighted rows ``nᵀ J q̇ = d − nᵀ p`` of each site constraint (eq. 8, sec. 2.3).
+
+    Curved surfaces give their tangent-plane row at the nearest surface point, curves two
+    rows, fixed points three.
+
+    Returns
+    -------
+    C : ndarray of shape (m, n_dofs), metres per unit of q̇
+    c : ndarray of shape (m,), metres
+    weights : ndarray of shape (m,), the constraint weight ``w_i`` of each row
+    """
+    if not constraints:
+        return np.zeros((0, body.n_dofs)), np.zeros(0), np.zeros(0)
+    p, jac = body.site_jacobians(qpos, [c.site for c in constraints])
+    C, c, w = [], [], []
+    for i, con in enumerate(constraints):
+        A, b = con.surface.linear_rows(p[i : i + 1])
+        C.append(A[0] @ jac[i])
+        c.append(b[0])
+        w.append(np.full(len(b[0]), con.weight))
+    return np.concatenate(C), np.concatenate(c), np.concatenate(w)

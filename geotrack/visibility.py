@@ -1,0 +1,193 @@
+"""Which model surface points the camera sees at a pose: rendered segmentation + depth.
+
+The body model is rendered off-screen with MuJoCo at a :class:`geotrack.Camera` (pose from
+R, t; frustum from K, so any principal point and fx ≠ fy are honoured). Each geom's mask is
+eroded near its silhouette (pixels there mix body and background), the remaining pixels are
+back-projected with their z-depth into camera-frame points and attached to their body in
+body-local coordinates so they move with the pose (the model pixels of eq. 4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import mujoco
+import numpy as np
+
+from geotrack._gl import gl_context_error
+from geotrack.body_model import BodyModel
+from geotrack.camera import Camera
+
+__all__ = ["ModelPoints", "ModelRenderer"]
+
+
+@dataclass(frozen=True, eq=False)
+class ModelPoints:
+    """Model surface points attached to bodies.
+
+    Attributes
+    ----------
+    body : ndarray of shape (N,), int
+        MuJoCo body id of each point.
+    geom : ndarray of shape (N,), int
+        MuJoCo geom id the point lies on.
+    local : ndarray of shape (N, 3), metres
+        Point in its body's frame.
+    """
+
+    body: np.ndarray
+    geom: np.ndarray
+    local: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.body)
+
+    def world(self, xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
+        """World positions (N, 3), metres, given body poses ``xpos`` (nbody, 3), ``xmat``
+        (nbody, 3, 3) from :meth:`BodyModel.body_poses`."""
+        return xpos[self.body] + np.einsum("nij,nj->ni", xmat[self.body], self.local)
+
+    def subset(self, index) -> ModelPoints:
+        return ModelPoints(self.body[index], self.geom[index], self.local[index])
+
+    @staticmethod
+    def concatenate(parts) -> ModelPoints:
+        return ModelPoints(
+            np.concatenate([p.body for p in parts]),
+            np.concatenate([p.geom for p in parts]),
+            np.concatenate([p.local for p in parts]),
+        )
+
+
+class ModelRenderer:
+    """Off-screen renderer of a body model at a fixed calibrated camera.
+
+    Parameters
+    ----------
+    body : BodyModel
+    camera : Camera
+        The camera whose images are rendered (its width x height).
+    multisample : bool
+        Anti-aliased colour images (4x MSAA). Off by default: segmentation must not blend
+        ids at edges, and single-sample rendering is several times faster on llvmpipe.
+
+    Raises
+    ------
+    RuntimeError
+        From :func:`geotrack._gl.gl_context_error` when no OpenGL context can be made.
+    """
+
+    def __init__(self, body: BodyModel, camera: Camera, *, multisample: bool = False):
+        self.body = body
+        self.camera = camera
+        model = body.model
+        model.vis.quality.offsamples = 4 if multisample else 0  # read when the context is made
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), camera.width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), camera.height)
+        try:
+            self._renderer = mujoco.Renderer(model, camera.height, camera.width)
+        except Exception as exc:  # the GL backends raise assorted types
+            raise gl_context_error(exc) from exc
+        self._data = mujoco.MjData(model)
+        # Geoms of bodies welded to the world (floor, props) carry no motion: never points.
+        self._moving_geom = model.body_weldid[model.geom_bodyid] != 0
+        self._option = mujoco.MjvOption()
+        self._option.sitegroup[:] = 0  # sites are markers, not surface
+
+    def close(self) -> None:
+        self._renderer.close()
+
+    def _update(self, qpos) -> None:
+        d = self._data
+        d.qpos[:] = qpos
+        mujoco.mj_kinematics(self.body.model, d)
+        mujoco.mj_camlight(self.body.model, d)
+        r = self._renderer
+        r.update_scene(d, camera=-1, scene_option=self._option)
+        cam = self.camera
+        forward = cam.R[2]  # camera z axis in world coordinates
+        up = -cam.R[1]  # vision y points down
+        for gl in r.scene.camera:
+            near = gl.frustum_near
+            gl.pos[:] = cam.center
+            gl.forward[:] = forward
+            gl.up[:] = up
+            # Image spans u in [-0.5, W - 0.5], v in [-0.5, H - 0.5] (pixel-index coords).
+            left = (-0.5 - cam.cx) / cam.fx * near
+            right = (cam.width - 0.5 - cam.cx) / cam.fx * near
+            gl.frustum_center = 0.5 * (left + right)
+            gl.frustum_width = 0.5 * (right - left)
+            gl.frustum_top = (0.5 + cam.cy) / cam.fy * near
+            gl.frustum_bottom = -(cam.height - 0.5 - cam.cy) / cam.fy * near
+            gl.orthographic = 0
+
+    def rgb(self, qpos) -> np.ndarray:
+        """Colour image (H, W, 3) uint8 of the model at ``qpos`` (lighting as in the MJCF)."""
+        self._update(qpos)
+        return self._renderer.render()
+
+    def geoms_and_depth(self, qpos) -> tuple[np.ndarray, np.ndarray]:
+        """Geom id (H, W) int32 (−1 = background or static geom) and z-depth (H, W)
+        float32, metres (np.inf on background), at ``qpos``."""
+        self._update(qpos)
+        r = self._renderer
+        r.enable_segmentation_rendering()
+        seg = r.render()
+        r.disable_segmentation_rendering()
+        r.enable_depth_rendering()
+        depth = r.render()
+        r.disable_depth_rendering()
+        geom = np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1)
+        valid = geom >= 0
+        valid[valid] = self._moving_geom[geom[valid]]
+        geom = np.where(valid, geom, -1).astype(np.int32)
+        return geom, np.where(valid, depth, np.inf).astype(np.float32)
+
+    def visible_points(self, qpos, *, erosion_px: int = 1, stride: int = 1):
+        """Model pixels at ``qpos``: eroded per-geom masks, back-projected and attached.
+
+        Parameters
+        ----------
+        qpos : ndarray of shape (nq,)
+        erosion_px : int
+            Pixels removed from each geom's mask along its boundary (0 = none).
+        stride : int
+            Keep every ``stride``-th pixel in rows and columns (thins the point set).
+
+        Returns
+        -------
+        points : ModelPoints
+        pixels : ndarray of shape (N, 2), (u, v) pixel-index coordinates
+        depth : ndarray of shape (N,), metres
+        geom_image : ndarray of shape (H, W), int32, the un-eroded geom ids
+        depth_image : ndarray of shape (H, W), float32, metres
+        """
+        geom, depth = self.geoms_and_depth(qpos)
+        keep = eroded_labels(geom, erosion_px)
+        if stride > 1:
+            grid = np.zeros_like(keep)
+            grid[::stride, ::stride] = True
+            keep &= grid
+        v, u = np.nonzero(keep)
+        g = geom[v, u]
+        z = depth[v, u].astype(float)
+        uv = np.stack([u, v], 1).astype(float)
+        p_cam = self.camera.backproject(uv, z)
+        p_world = (p_cam - self.camera.t) @ self.camera.R
+        xpos, xmat = self.body.body_poses(qpos)
+        b = self.body.model.geom_bodyid[g].astype(int)
+        local = np.einsum("nji,nj->ni", xmat[b], p_world - xpos[b])
+        return ModelPoints(b, g.astype(int), local), uv, z, geom, depth
+
+
+def eroded_labels(labels: np.ndarray, radius: int) -> np.ndarray:
+    """Pixels (H, W) bool whose (2r+1)² neighbourhood holds one label ≥ 0 only."""
+    inside = labels >= 0
+    if radius <= 0:
+        return inside
+    f = labels.astype(np.float32)
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    lo = cv2.erode(f, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-1.0)
+    hi = cv2.dilate(f, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-1.0)
+    return inside & (lo == f) & (hi == f)
