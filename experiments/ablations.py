@@ -218,7 +218,8 @@ def _rounds(
             axes[1].plot(g["round"], g[c], marker="o", label=f"{method}: {c}")
     axes[0].set_ylabel("trajectory-to-surface distance (mm)")
     axes[1].set_ylabel("surface error vs truth (deg or mm)")
-    axes[1].set_yscale("log")
+    if (table[err_cols] > 0).any().any():
+        axes[1].set_yscale("log")
     for ax in axes:
         ax.set_xlabel("round")
         ax.grid(True, alpha=0.3)
@@ -259,7 +260,8 @@ def _plot(agg: pd.DataFrame, param: str, scene: str, kind: str):
             )
         if categorical:
             ax.set_xticks(range(len(labels)), [str(v) for v in labels], rotation=20, fontsize=7)
-        ax.set_yscale("log")
+        if (agg[metric] > 0).any():
+            ax.set_yscale("log")
     fig.suptitle(f"{scene}: {kind} ablation (median, band = min–max over seeds)", fontsize=9)
     fig.tight_layout()
     return fig

@@ -163,8 +163,10 @@ def plot_series_vs_frame(
         ax.plot(np.arange(len(y)), y, color=colors.get(name), lw=1.2, label=name)
     if threshold is not None:
         ax.axhline(threshold, color="0.4", ls="--", lw=0.8, label="lost-track threshold")
-    if logy:
-        ax.set_yscale("log")
+    if logy and any(
+        np.nanmax(np.asarray(y, dtype=float), initial=0.0) > 0 for y in curves.values()
+    ):
+        ax.set_yscale("log")  # zeros (frame 0, the given pose) are simply not drawn
     ax.set_xlabel("frame")
     ax.set_ylabel(ylabel)
     if title:
@@ -218,8 +220,14 @@ def plot_site_top_view(
     ax.plot(site_true[:, 0], site_true[:, 1], color="k", lw=2.5, alpha=0.35, label="truth")
     for name, p in sites_est.items():
         ax.plot(p[:, 0], p[:, 1], color=colors.get(name), lw=1.1, label=name)
-    ax.margins(0.1)
-    ax.set_aspect("equal", adjustable="datalim")
+    # zoom on the paths (the full circle can be much larger than the arc walked)
+    pts = np.concatenate([site_true[:, :2], *[p[:, :2] for p in sites_est.values()]])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    lo, hi = pts.min(0), pts.max(0)
+    mid, half = (lo + hi) / 2, max(float((hi - lo).max()) * 0.65, 0.05)
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title or "constrained site, top view", fontsize=9)

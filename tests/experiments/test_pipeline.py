@@ -1,0 +1,146 @@
+"""run_scene → scoring → files, on a synthetic Sequence (no rendering, no tracker).
+
+Two test-only oracle methods stand in for trackers: one returns the truth, one the truth
+shifted by 10 mm along world x, so every metric has a known value.
+"""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from experiments import methods as registry
+from experiments.run import run_scene
+from geotrack import Camera, Cylinder, Plane, SiteConstraint
+from sim_scenes import Sequence
+from sim_scenes.body import body_xml
+
+T = 6
+SHIFT_M = 0.01
+
+
+def _camera() -> Camera:
+    # 4 m in front of the body along −y world, looking at +y; vision frame x right, y down
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    eye = np.array([0.0, -4.0, 1.0])
+    K = np.array([[60.0, 0.0, 31.5], [0.0, 60.0, 23.5], [0.0, 0.0, 1.0]])
+    return Camera(K, R, -R @ eye, 64, 48)
+
+
+@pytest.fixture
+def sequence():
+    import mujoco
+
+    xml = body_xml()
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    qpos = np.tile(model.qpos0, (T, 1))
+    for t in range(T):
+        data.qpos[:] = model.qpos0
+        data.joint("root").qpos[:3] = [0.05 * t, 0.0, 1.0]
+        data.joint("knee_l").qpos[0] = 0.1 * t
+        data.joint("elbow_r").qpos[0] = 0.2 + 0.05 * t
+        qpos[t] = data.qpos
+    names = [model.joint(i).name for i in range(model.njnt)]
+    constraints = (
+        SiteConstraint("grip_r", Cylinder([0.0, 0.5, 0.0], [0.0, 0.0, 1.0], 0.7)),
+        SiteConstraint("grip_r", Plane([0.0, 0.0, 1.0], 1.0)),
+    )
+    return Sequence(
+        frames=np.zeros((T, 48, 64, 3), np.uint8),
+        qpos=qpos,
+        joint_names=names,
+        fps=30.0,
+        camera=_camera(),
+        body_xml=xml,
+        scene_xml=xml,
+        constraints=constraints,
+        tracked_joints=tuple(names),
+        config={"scene": "synthetic", "n_frames": T, "seed": 0},
+    )
+
+
+@pytest.fixture
+def oracles(sequence):
+    def truth(ctx):
+        for i in range(T):
+            ctx.callback(i)
+        return registry.MethodOutput(
+            sequence.qpos.copy(), np.full(T, 0.002), ("OK",) * T, np.ones(T, int)
+        )
+
+    def shifted(ctx):
+        q = sequence.qpos.copy()
+        q[:, 0] += SHIFT_M  # root x
+        return registry.MethodOutput(q, np.full(T, 0.004), ("OK",) * T, np.ones(T, int))
+
+    added = [
+        registry.register(registry.Method("oracle-truth", "test only", truth)),
+        registry.register(registry.Method("oracle-shift", "test only", shifted)),
+    ]
+    yield [m.name for m in added]
+    for m in added:
+        del registry.METHODS[m.name]
+
+
+def test_metrics_of_oracles_and_written_files(sequence, oracles, tmp_path):
+    res = run_scene(sequence, methods=oracles, out=tmp_path, progress=False)
+    exact, shifted = res.row("oracle-truth"), res.row("oracle-shift")
+    for key in ("joint_rmse_deg", "mpjpe_mm", "mpjpe_pa_mm", "reproj_px", "site_err_mm"):
+        assert exact[key] == pytest.approx(0.0, abs=1e-9), key
+    assert shifted["mpjpe_mm"] == pytest.approx(10.0)
+    assert shifted["mpjpe_pelvis_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert shifted["mpjpe_pa_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert shifted["root_trans_rmse_mm"] == pytest.approx(10.0)
+    assert shifted["joint_rmse_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert shifted["site_err_mm"] == pytest.approx(10.0)
+    assert shifted["accel_err_mm_s2"] == pytest.approx(0.0, abs=1e-6)  # constant offset
+    assert shifted["time_ms_median"] == pytest.approx(4.0)
+    assert shifted["lost_frame"] == -1
+    # reprojection: 10 mm at depth ~4 m with f = 60 px → ~0.15 px
+    assert 0.1 < shifted["reproj_px"] < 0.2
+
+    frames = pd.read_csv(tmp_path / "metrics.csv")
+    assert len(frames) == 2 * T
+    assert {
+        "mpjpe_mm",
+        "site_grip_r_normal_mm",
+        "site_grip_r_parallel_mm",
+        "site_grip_r_violation_mm",
+        "err_knee_l_deg",
+        "err_root_rot_deg",
+    } <= set(frames)
+    summary = pd.read_csv(tmp_path / "summary.csv")
+    assert list(summary["method"]) == oracles
+    assert "| oracle-shift |" in (tmp_path / "summary.md").read_text()
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["seed"] == 0 and meta["methods"] == oracles
+    assert {"numpy", "mujoco"} <= set(meta["versions"]) and "commit" in meta["git"]
+    q = pd.read_csv(tmp_path / "trajectories" / "oracle-shift_qpos.csv")
+    np.testing.assert_allclose(q["root_x_m"], sequence.qpos[:, 0] + SHIFT_M, atol=1e-8)
+    assert list(q.columns[:4]) == ["frame", "time_s", "root_x_m", "root_y_m"]
+    tum = (tmp_path / "trajectories" / "tum" / "oracle-truth" / "pelvis.txt").read_text()
+    rows = np.array([line.split() for line in tum.splitlines()], dtype=float)
+    assert rows.shape == (T, 8)
+    np.testing.assert_allclose(rows[:, 0], np.arange(T) / 30.0)
+    np.testing.assert_allclose(rows[:, 1:4], sequence.qpos[:, :3], atol=1e-8)
+    np.testing.assert_allclose(np.abs(rows[:, 7]), 1.0, atol=1e-8)  # identity, qw last
+    for fig in (
+        "fig_overlays.png",
+        "fig_chronophotograph.png",
+        "fig_error_vs_frame.png",
+        "fig_site.png",
+    ):
+        assert (tmp_path / fig).stat().st_size > 1000, fig
+    assert not list(tmp_path.glob(".*"))  # no temporary files left behind
+
+
+def test_site_error_split_for_the_door_curve(sequence, oracles):
+    res = run_scene(sequence, methods=["oracle-shift"], progress=False)
+    f = res.methods["oracle-shift"].frames
+    # the 10 mm x shift splits between the cylinder normal (radial, in the x-y plane) and
+    # the arc tangent; the plane normal (z) takes none of it
+    total = np.hypot(f["site_grip_r_normal_mm"], f["site_grip_r_parallel_mm"])
+    np.testing.assert_allclose(total, 10.0, rtol=1e-9)
+    assert (f["site_grip_r_normal_mm"] > 0).all() and (f["site_grip_r_parallel_mm"] > 0).all()
