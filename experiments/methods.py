@@ -7,7 +7,8 @@ are stable ids (they are column values in every results table).
 
 Adding a method is one line::
 
-    register(Method("klt", "KLT features + IK", _baseline("klt")))
+    register(Method("klt-constrained", "KLT features, model fit, constraints",
+                    _baseline("klt", True)))
 
 ``Method.fn(ctx) -> MethodOutput``; ``ctx.callback(frame_index, run=0)`` must be called after
 every frame (it drives the progress bar; ``run`` counts repeated passes over the video).
@@ -168,6 +169,21 @@ def _tracker(options: Callable[[], Any], use_constraints: bool):
     return fn
 
 
+def _baseline(name: str, use_constraints: bool):
+    """A ``geotrack.baselines.BASELINES`` entry (flow or features, then a model fit)."""
+
+    def fn(ctx: MethodContext) -> MethodOutput:
+        from geotrack.baselines import BASELINES
+
+        cons = ctx.scaled_constraints() if use_constraints else ()
+        result = BASELINES[name](
+            ctx.frames, ctx.camera, ctx.model, ctx.q0, constraints=cons, callback=ctx.callback
+        )
+        return _from_track(result)
+
+    return fn
+
+
 # -- section 3: surfaces estimated during tracking ---------------------------------------
 
 
@@ -312,5 +328,27 @@ register(
         "robust default tracker + surfaces estimated during tracking "
         "(section 3, from a gradient-only start)",
         _estimated,
+    )
+)
+register(
+    Method(
+        "dis-medium",
+        "baseline: OpenCV DIS (medium) dense flow, then model fit",
+        _baseline("dis-medium", False),
+    )
+)
+register(
+    Method(
+        "dis-medium-constrained",
+        "baseline: DIS (medium) flow + model fit + the scene's constraints",
+        _baseline("dis-medium", True),
+    )
+)
+register(Method("klt", "baseline: KLT features, then model fit", _baseline("klt", False)))
+register(
+    Method(
+        "klt-constrained",
+        "baseline: KLT features + model fit + the scene's constraints",
+        _baseline("klt", True),
     )
 )
