@@ -1,0 +1,269 @@
+"""Surface estimation during tracking (geotrack.estimate, paper section 3).
+
+The alternation logic is tested with a stand-in tracker injected into the private
+``_estimate``: a point body whose "image evidence" is its true position plus fixed noise,
+and whose constrained solve pulls it toward the constraint surface with the fraction
+α = w² / (1 + w²) (the least-squares balance of one evidence row and one constraint row of
+weight w). A wrong surface then leaves the trajectory off the surface by (1 − α) of the
+gap, and the refit moves the surface that fraction toward the truth — the mechanism of
+section 3, step 3, in closed form. The real tracker is used end to end in
+test_estimate_surface_end_to_end_* (marked slow).
+"""
+
+import logging
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import geotrack
+from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
+from geotrack.estimate import EstimateStatus, _estimate, estimate_surface
+from geotrack.fitting import DegenerateFitError
+
+
+class PointBody:
+    """A rigid body that only translates: qpos (3,) is its origin, sites at fixed offsets."""
+
+    nq = 3
+
+    def __init__(self, offsets):
+        self.offsets = {k: np.asarray(v, float) for k, v in offsets.items()}
+        self.site_names = list(offsets)
+
+    def check_qpos(self, qpos, name="qpos"):
+        q = np.asarray(qpos, float)
+        if q.shape != (3,):
+            raise GeoTrackError(f"{name} must have shape (3,); got {q.shape}")
+        return q
+
+    def site_ids(self, sites):
+        unknown = [s for s in sites if s not in self.offsets]
+        if unknown:
+            raise GeoTrackError(f"unknown site name(s) {unknown}; sites are {self.site_names}")
+        return np.array([self.site_names.index(s) for s in sites])
+
+    def site_positions(self, qpos, sites):
+        return np.array([np.asarray(qpos) + self.offsets[s] for s in sites])
+
+
+class FakeTracker:
+    """Evidence = truth + fixed noise (same every run); constraints pulled in by least squares."""
+
+    def __init__(self, body, truth, sigma=0.001, seed=0):
+        self.body, self.truth = body, np.asarray(truth, float)
+        self.noise = np.random.default_rng(seed).normal(0, sigma, self.truth.shape)
+        self.calls = []
+
+    def __call__(self, frames, camera, model, q0, *, constraints, options, callback):
+        assert model is self.body and len(frames) == len(self.truth)
+        self.calls.append(tuple(constraints))
+        qs = []
+        for t, evidence in enumerate(self.truth + self.noise):
+            lhs, rhs = np.eye(3), np.zeros(3)  # |δ|² + Σ w² |A δ − b|², δ = q − evidence
+            for con in constraints:
+                p = self.body.site_positions(evidence, [con.site])
+                a, b = con.surface.linear_rows(p)
+                lhs += con.weight**2 * a[0].T @ a[0]
+                rhs += con.weight**2 * a[0].T @ b[0]
+            qs.append(evidence + np.linalg.solve(lhs, rhs))
+            if callback is not None:
+                callback(t)
+        return SimpleNamespace(qpos=np.array(qs), status="ok")
+
+
+FRAMES = np.zeros((60, 2, 2, 3), np.uint8)  # only the length matters to the fake
+TRUE_PLANE = Plane([0.1, -0.25, 1.0], 0.3)
+
+
+def _on_plane(plane, n=60):
+    """A curving path on ``plane`` (n, 3), metres."""
+    e1 = np.cross(plane.normal, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(plane.normal, e1)
+    s = np.linspace(0, 1, n)
+    return plane.offset * plane.normal + np.outer(1.5 * s, e1) + np.outer(0.4 * np.sin(3 * s), e2)
+
+
+def _tilt_bound_deg(points, n_independent=None, sigma=0.001):
+    """6 std of a plane fit's tilt: σ / (√N · the points' smaller in-plane spread), N the
+    number of independent noise draws (sites of one rigid body share their frame's)."""
+    spread = np.sqrt(np.linalg.eigvalsh(np.cov(np.asarray(points).T))[1])
+    n = len(points) if n_independent is None else n_independent
+    return np.degrees(6 * sigma / (np.sqrt(n) * spread))
+
+
+def _angle_deg(a, b):
+    return np.degrees(np.arccos(np.clip(abs(a @ b), 0, 1)))
+
+
+def _run(tracker, body, **kw):
+    base = dict(
+        initial=None,
+        weight=1.0,
+        options=None,
+        max_rounds=10,
+        key_poses=None,
+        direction=None,
+        constraints=(),
+        rtol=0.01,
+        loss="soft_l1",
+        f_scale=0.01,
+        callback=None,
+    )
+    base.update(kw)
+    return _estimate(tracker, FRAMES, None, body, tracker.truth[0], **base)
+
+
+def test_wrong_initial_plane_converges_to_the_true_one():
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, _on_plane(TRUE_PLANE))
+    wrong = Plane([0.3, 0.0, 1.0], 0.35)  # ~17° and centimetres off
+    # w = 0.5: α = 0.2, the gap shrinks 5× per round (w = 1 halves it, too slow for 10)
+    est = _run(fake, body, site="foot", family="plane", initial=wrong, weight=0.5)
+    assert est.status is EstimateStatus.CONVERGED
+    assert est.initial_source == "initial" and est.initial_track is None
+    assert est.rounds[0].surface is wrong and np.isnan(est.rounds[0].fit_rms_m)
+    d = est.distances
+    assert np.all(np.diff(d[: np.argmin(d) + 1]) < 0) and d[0] > 20 * d.min()
+    assert est.best_round == 1 + int(np.argmin(d))
+    assert est.surface is est.rounds[est.best_round - 1].surface
+    assert est.track is est.rounds[est.best_round - 1].track
+    # the fixed point is the plane fit of the evidence (truth + 1 mm noise); the gap left
+    # after n rounds is 17° · 0.2ⁿ
+    gap = 17 * 0.2 ** len(d)
+    assert _angle_deg(est.surface.normal, TRUE_PLANE.normal) < _tilt_bound_deg(fake.truth) + gap
+    assert est.surface.distance(fake.truth).mean() < 0.002
+    # every constrained run got one constraint with the weight asked for
+    assert all(len(c) == 1 and c[0].weight == 0.5 for c in fake.calls)
+    assert len(fake.calls) == len(est.rounds)
+
+
+def test_start_from_gradient_only_run_and_callback():
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, _on_plane(TRUE_PLANE))
+    seen = []
+    est = _run(fake, body, site="foot", family="plane", callback=lambda r, t: seen.append((r, t)))
+    assert fake.calls[0] == ()  # the start run has no surface constraint
+    assert est.initial_source == "gradient-only" and est.initial_track is not None
+    assert est.status is EstimateStatus.CONVERGED
+    assert seen[:60] == [(0, t) for t in range(60)]
+    assert seen[60:120] == [(1, t) for t in range(60)]
+    assert len(seen) == 60 * (1 + len(est.rounds))
+    assert _angle_deg(est.surface.normal, TRUE_PLANE.normal) < _tilt_bound_deg(fake.truth)
+
+
+def test_max_rounds_is_reported(caplog):
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, _on_plane(TRUE_PLANE))
+    with caplog.at_level(logging.WARNING, logger="geotrack.estimate"):
+        est = _run(fake, body, site="foot", family="plane", max_rounds=2,
+                   initial=Plane([0.3, 0.0, 1.0], 0.35))  # fmt: skip
+    assert est.status is EstimateStatus.MAX_ROUNDS and len(est.rounds) == 2
+    assert "still decreasing after max_rounds=2" in caplog.text
+    assert est.best_round == 2
+
+
+def test_four_ski_sites_share_one_plane():
+    offsets = {"tip_l": [0.8, 0.1, 0], "tail_l": [-0.8, 0.1, 0],
+               "tip_r": [0.8, -0.1, 0], "tail_r": [-0.8, -0.1, 0]}  # fmt: skip
+    slope = Plane([0.0, -0.35, 1.0], 0.0)  # ~19°
+    # sites in the slope's plane: rotate the flat offsets onto it
+    n = slope.normal
+    e1 = np.array([1.0, 0.0, 0.0])
+    e2 = np.cross(n, e1)
+    offsets = {k: v[0] * e1 + v[1] * e2 for k, v in offsets.items()}
+    body = PointBody(offsets)
+    # the body origin slides straight down the slope: each site alone is a line (no plane)
+    s = np.linspace(0, 1, 60)[:, None]
+    truth = np.outer(np.ones(60), [0, 0, 0]) + s * (0.2 * e1 + 2.0 * e2)
+    fake = FakeTracker(body, truth)
+    with pytest.raises(DegenerateFitError):
+        _run(fake, body, site="tip_l", family="plane", key_poses=truth)
+    est = _run(fake, body, site=list(offsets), family="plane")
+    assert est.status is EstimateStatus.CONVERGED
+    assert all(len(c) == 4 for c in fake.calls[1:])
+    assert {c.site for c in fake.calls[1]} == set(offsets)
+    union = np.concatenate([body.site_positions(q, list(offsets)) for q in truth])
+    assert _angle_deg(est.surface.normal, n) < _tilt_bound_deg(union, n_independent=60)
+    assert abs(est.surface.offset - slope.offset) < 6 * 0.001 / np.sqrt(60)
+
+
+def test_circle_family_constrains_cylinder_and_plane():
+    body = PointBody({"grip": [0, 0, 0]})
+    th = np.linspace(0.1, 1.3, 60)
+    hinge, radius, height = np.array([1.0, 2.0]), 0.75, 1.0
+    truth = np.column_stack(
+        [hinge[0] + radius * np.cos(th), hinge[1] + radius * np.sin(th), np.full(60, height)]
+    )
+    fake = FakeTracker(body, truth)
+    wrong = Curve(Cylinder([1.1, 2.05, 0.0], [0, 0, 1], 0.7), Plane([0, 0, 1], 1.05))
+    est = _run(
+        fake, body, site="grip", family="circle", direction=(0, 0, 1), initial=wrong, weight=0.5
+    )
+    assert est.status is EstimateStatus.CONVERGED
+    cons = fake.calls[0]
+    assert [type(c.surface) for c in cons] == [Cylinder, Plane]
+    assert all(c.site == "grip" for c in cons)
+    cyl, plane = est.surface.a, est.surface.b
+    np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
+    # noise floor of the circle fit with 1 mm noise, 60 points on a 69° arc: radius and
+    # hinge std ~1 mm (test_fitting's covariance), height ~0.15 mm
+    assert abs(cyl.radius - radius) < 0.005
+    assert np.linalg.norm(cyl.point[:2] - hinge) < 0.005
+    assert abs(plane.offset - height) < 0.001
+
+
+def test_key_poses_start():
+    body = PointBody({"foot": [0, 0, 0]})
+    truth = _on_plane(TRUE_PLANE)
+    fake = FakeTracker(body, truth)
+    est = _run(fake, body, site="foot", family="plane", key_poses=truth[::15])
+    assert est.initial_source == "key_poses"
+    assert all(len(c) == 1 for c in fake.calls)  # no gradient-only run
+    assert _angle_deg(est.surface.normal, TRUE_PLANE.normal) < _tilt_bound_deg(truth)
+    with pytest.raises(DegenerateFitError, match="key_poses: .*at least 3 points; got 2"):
+        _run(fake, body, site="foot", family="plane", key_poses=truth[:2])
+
+
+def test_a_site_that_does_not_move_is_degenerate(caplog):
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, np.tile([0.1, 0.2, 0.3], (60, 1)), sigma=0.0)
+    with caplog.at_level(logging.WARNING, logger="geotrack.estimate"):
+        est = _run(fake, body, site="foot", family="plane")
+    assert est.status is EstimateStatus.DEGENERATE
+    assert est.surface is None and est.rounds == () and est.track is est.initial_track
+    assert "gives no plane" in caplog.text
+
+
+def test_bad_arguments_are_named():
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, _on_plane(TRUE_PLANE))
+    with pytest.raises(GeoTrackError, match="family must be one of plane, sphere, cylinder"):
+        _run(fake, body, site="foot", family="torus")
+    with pytest.raises(GeoTrackError, match=r"unknown site name\(s\) \['hand'\]"):
+        _run(fake, body, site="hand", family="plane")
+    with pytest.raises(GeoTrackError, match="site must be a site name"):
+        _run(fake, body, site=[], family="plane")
+    with pytest.raises(GeoTrackError, match="initial must be a Curve\\(Cylinder, Plane\\)"):
+        _run(fake, body, site="foot", family="circle", initial=TRUE_PLANE)
+    with pytest.raises(GeoTrackError, match="initial must be a Sphere"):
+        _run(fake, body, site="foot", family="sphere", initial=TRUE_PLANE)
+    with pytest.raises(GeoTrackError, match="max_rounds must be >= 1"):
+        _run(fake, body, site="foot", family="plane", max_rounds=0)
+    with pytest.raises(GeoTrackError, match="weight must be a positive number"):
+        _run(fake, body, site="foot", family="plane", weight=-1)
+    with pytest.raises(GeoTrackError, match=r"key_poses must have shape \(K, 3\)"):
+        _run(fake, body, site="foot", family="plane", key_poses=np.zeros((4, 7)))
+    with pytest.raises(GeoTrackError, match="direction has no meaning for family='sphere'"):
+        _run(fake, body, site="foot", family="sphere", direction=(0, 0, 1))
+    assert fake.calls == []  # everything was rejected before tracking
+
+
+def test_public_function_calls_geotrack_track(monkeypatch):
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, _on_plane(TRUE_PLANE))
+    monkeypatch.setattr(geotrack, "track", fake)
+    est = estimate_surface(FRAMES, None, body, fake.truth[0], site="foot", family="plane")
+    assert len(fake.calls) == 1 + len(est.rounds)
+    assert isinstance(est.surface, Plane) and not isinstance(est.surface, Sphere)
