@@ -1,0 +1,522 @@
+"""Benchmark: time per frame and accuracy of geotrack against flow-then-fit baselines.
+
+Usage::
+
+    python -m experiments.bench [--scene door] [--frames N] [--repeat K]
+        [--width W --height H] [--methods a,b] [--no-scaling] [--scaling-frames N]
+        [--out DIR]
+
+In one process, on the same rendered frames, every method tracks the clip ``--repeat``
+times (methods interleaved inside each repeat, so slow phases of a shared machine hit all
+methods alike):
+
+- geotrack: ``paper-constrained`` (``TrackerOptions.paper()`` + the scene's constraints),
+  ``gradient`` and ``constrained`` (``TrackerOptions()`` without / with constraints);
+- each flow-then-fit baseline of :data:`geotrack.baselines.BASELINES`, without and with
+  constraints (``<id>`` / ``<id>-constrained``); their flow time (dense flow, or KLT
+  detection + tracking) and the rest (model rendering + fit) are reported separately;
+- ``flow-only:<id>``: the optical flow alone on every consecutive pair (KLT: up to 600
+  corners detected in the true body mask of frame t, tracked to t + 1 and back).
+
+Per method: the median over frames (frame 0, the given pose, excluded) of ms/frame in
+each repeat; the table shows the median of those over repeats and their min–max, the
+ratio to geotrack ``constrained``, and the accuracy of the first repeat (all methods are
+deterministic): constrained-site error and MPJPE, mm, from :mod:`experiments.evaluate`
+(the definitions of results/METRICS.md). Written to ``results/bench/<scene>.csv``.
+
+Scaling (unless ``--no-scaling``): geotrack ``constrained`` per frame at 320x240, 640x480
+and 1280x960 (``--scaling-frames`` frames each), and at the default resolution with the
+right arm's joints only, the scene's tracked joints, and every joint of the body →
+``results/bench/scaling.csv`` and ``scaling.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import geotrack
+from experiments.evaluate import frame_table, summary_row, truth_of
+from experiments.io import save_figure, write_csv
+from experiments.methods import MethodOutput
+from geotrack.baselines import BASELINES, DENSE_METHODS, KLTOptions
+from geotrack.baselines.flow import dense_flow, to_gray
+from geotrack.baselines.klt import detect_features, track_features
+from geotrack.errors import GeoTrackError
+
+__all__ = [
+    "BenchMethod",
+    "bench_methods",
+    "time_methods",
+    "time_flow_only",
+    "bench_table",
+    "scaling_table",
+    "plot_scaling",
+    "parser",
+    "run",
+    "main",
+]
+
+OUT = Path(__file__).resolve().parent.parent / "results" / "bench"
+REFERENCE = "constrained"  # the ratio column is relative to geotrack's default + constraints
+RESOLUTIONS = ((320, 240), (640, 480), (1280, 960))
+ARM_BODIES = ("upper_arm_r", "lower_arm_r", "hand_r")
+
+
+@dataclass(frozen=True)
+class BenchMethod:
+    """A timed method: ``fn(frames, camera, model, q0, constraints) -> TrackResult``."""
+
+    name: str
+    kind: str  # "geotrack" or "baseline"
+    constrained: bool
+    fn: Callable
+
+
+def _geotrack(options: Callable[[], geotrack.TrackerOptions], constrained: bool):
+    def fn(frames, camera, model, q0, constraints):
+        return geotrack.track(
+            frames,
+            camera,
+            model,
+            q0,
+            constraints=constraints if constrained else (),
+            options=options(),
+        )
+
+    return fn
+
+
+def _baseline(name: str, constrained: bool):
+    def fn(frames, camera, model, q0, constraints):
+        return BASELINES[name](
+            frames, camera, model, q0, constraints=constraints if constrained else ()
+        )
+
+    return fn
+
+
+def bench_methods() -> dict[str, BenchMethod]:
+    """Every benchmarked method by name, in table order."""
+    out = [
+        BenchMethod(
+            "paper-constrained", "geotrack", True, _geotrack(geotrack.TrackerOptions.paper, True)
+        ),
+        BenchMethod("gradient", "geotrack", False, _geotrack(geotrack.TrackerOptions, False)),
+        BenchMethod("constrained", "geotrack", True, _geotrack(geotrack.TrackerOptions, True)),
+    ]
+    for name in BASELINES:
+        out.append(BenchMethod(name, "baseline", False, _baseline(name, False)))
+        out.append(BenchMethod(f"{name}-constrained", "baseline", True, _baseline(name, True)))
+    return {m.name: m for m in out}
+
+
+def time_methods(seq, model, methods, repeat: int, log=print) -> dict[str, list]:
+    """Track ``seq`` with each method ``repeat`` times; TrackResults per method."""
+    results: dict[str, list] = {m.name: [] for m in methods}
+    cons = tuple(seq.constraints)
+    for k in range(repeat):
+        for m in methods:
+            t0 = time.perf_counter()
+            res = m.fn(seq.frames, seq.camera, model, seq.qpos[0], cons)
+            results[m.name].append(res)
+            log(f"  repeat {k + 1}/{repeat} {m.name:28s} {time.perf_counter() - t0:6.1f} s")
+    return results
+
+
+def time_flow_only(seq, methods, repeat: int) -> dict[str, list[np.ndarray]]:
+    """ms per frame pair of the optical flow alone, ``repeat`` arrays of (T − 1,) each."""
+    grays = [to_gray(f) for f in seq.frames]
+    masks = np.asarray(seq.segmentation) >= 0
+    opt = KLTOptions()
+    out: dict[str, list[np.ndarray]] = {m: [] for m in methods}
+    for _ in range(repeat):
+        for m in methods:
+            flow = dense_flow(m) if m in DENSE_METHODS else None
+            ms = []
+            for t in range(1, len(grays)):
+                t0 = time.perf_counter()
+                if flow is not None:
+                    flow(grays[t - 1], grays[t])
+                else:
+                    corners = detect_features(
+                        grays[t - 1], masks[t - 1], np.zeros((0, 2)), opt, opt.max_features
+                    )
+                    track_features(grays[t - 1], grays[t], corners, opt)
+                ms.append(1000 * (time.perf_counter() - t0))
+            out[m].append(np.array(ms))
+    return out
+
+
+def _ms(result) -> tuple[np.ndarray, np.ndarray]:
+    """(total, flow) ms per tracked frame (frame 0 excluded); flow NaN for geotrack."""
+    d = result.diagnostics[1:]
+    total = np.array([x.seconds for x in d]) * 1000
+    flow = np.array([getattr(x, "flow_seconds", np.nan) for x in d]) * 1000
+    return total, flow
+
+
+def _accuracy(seq, model, truth, name, result) -> dict:
+    diags = result.diagnostics
+    out = MethodOutput(
+        qpos=np.asarray(result.qpos, dtype=float),
+        seconds=np.array([d.seconds for d in diags]),
+        status=tuple(d.status.name for d in diags),
+        iterations=np.array([d.iterations for d in diags]),
+    )
+    row = summary_row(name, "", frame_table(name, out, truth, model), truth, out)
+    return {
+        "site_err_mm": row.get("site_err_mm", np.nan),
+        "mpjpe_mm": row["mpjpe_mm"],
+        "lost_frame": row["lost_frame"],
+        "status": result.status.name,
+    }
+
+
+def _spread(per_repeat: list[float]) -> dict:
+    a = np.asarray(per_repeat, dtype=float)
+    return {"ms_median": float(np.median(a)), "ms_min": float(a.min()), "ms_max": float(a.max())}
+
+
+def bench_table(seq, model, methods, results, flow_only) -> pd.DataFrame:
+    """One row per method (see the module docstring for the columns)."""
+    truth = truth_of(seq, model)
+    cfg = seq.config
+    base = {
+        "scene": cfg.get("scene"),
+        "width": seq.camera.width,
+        "height": seq.camera.height,
+        "n_frames": len(seq.frames),
+    }
+    rows = []
+    for m in methods:
+        runs = results[m.name]
+        totals, flows = zip(*(_ms(r) for r in runs), strict=True)
+        row = {
+            **base,
+            "method": m.name,
+            "kind": m.kind,
+            "constrained": m.constrained,
+            "repeats": len(runs),
+            **_spread([np.median(t) for t in totals]),
+        }
+        if m.kind == "baseline":
+            row["flow_ms_median"] = float(np.median([np.median(f) for f in flows]))
+            row["fit_ms_median"] = float(
+                np.median([np.median(t - f) for t, f in zip(totals, flows, strict=True)])
+            )
+        row["n_points_median"] = float(np.median([d.n_points for d in runs[0].diagnostics[1:]]))
+        row.update(_accuracy(seq, model, truth, m.name, runs[0]))
+        rows.append(row)
+    for name, per_repeat in flow_only.items():
+        rows.append(
+            {
+                **base,
+                "method": f"flow-only:{name}",
+                "kind": "flow-only",
+                "constrained": False,
+                "repeats": len(per_repeat),
+                **_spread([np.median(a) for a in per_repeat]),
+                "flow_ms_median": float(np.median([np.median(a) for a in per_repeat])),
+            }
+        )
+    df = pd.DataFrame(rows)
+    ref = df.loc[df["method"] == REFERENCE, "ms_median"]
+    df["ratio_to_constrained"] = df["ms_median"] / float(ref.iloc[0]) if len(ref) else np.nan
+    cols = [
+        "scene",
+        "width",
+        "height",
+        "n_frames",
+        "method",
+        "kind",
+        "constrained",
+        "repeats",
+        "ms_median",
+        "ms_min",
+        "ms_max",
+        "flow_ms_median",
+        "fit_ms_median",
+        "ratio_to_constrained",
+        "site_err_mm",
+        "mpjpe_mm",
+        "lost_frame",
+        "status",
+        "n_points_median",
+    ]
+    return df.reindex(columns=cols)
+
+
+def _arm_joints(model) -> tuple[str, ...]:
+    m = model.model
+    arm = {m.body(b).id for b in ARM_BODIES if b in model.body_names}
+    return tuple(j for j in model.joint_names if int(m.joint(j).bodyid[0]) in arm)
+
+
+def scaling_table(scene, *, n_frames, repeat, width, height, seed=0, log=print) -> pd.DataFrame:
+    """geotrack ``constrained`` ms/frame vs resolution and vs tracked degrees of freedom."""
+    import sim_scenes
+
+    method = bench_methods()[REFERENCE]
+    rows = []
+
+    def measure(seq, tracked, study, dofs_label):
+        model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=tracked)
+        runs = time_methods(seq, model, [method], repeat, log=log)[REFERENCE]
+        truth = truth_of(seq, model)
+        rows.append(
+            {
+                "scene": scene,
+                "study": study,
+                "width": seq.camera.width,
+                "height": seq.camera.height,
+                "pixels": seq.camera.width * seq.camera.height,
+                "joints": dofs_label,
+                "n_dofs": model.n_dofs,
+                "n_frames": len(seq.frames),
+                "repeats": repeat,
+                **_spread([np.median(_ms(r)[0]) for r in runs]),
+                "n_points_median": float(np.median([d.n_points for d in runs[0].diagnostics[1:]])),
+                **_accuracy(seq, model, truth, REFERENCE, runs[0]),
+            }
+        )
+
+    for w, h in RESOLUTIONS:
+        log(f"scaling: {scene} {w}x{h}")
+        seq = sim_scenes.render(scene, n_frames=n_frames, width=w, height=h, seed=seed)
+        measure(seq, seq.tracked_joints, "resolution", "tracked")
+    seq = sim_scenes.render(scene, n_frames=n_frames, width=width, height=height, seed=seed)
+    full = geotrack.BodyModel.from_xml(seq.body_xml)
+    variants = {
+        "right arm": _arm_joints(full),
+        "tracked": tuple(seq.tracked_joints),
+        "whole body": tuple(full.joint_names),
+    }
+    seen = set()
+    for label, joints in variants.items():
+        if not joints or frozenset(joints) in seen:
+            continue
+        seen.add(frozenset(joints))
+        log(f"scaling: {scene} {width}x{height}, {label} ({len(joints)} joints)")
+        measure(seq, joints, "dofs", label)
+    return pd.DataFrame(rows)
+
+
+def plot_scaling(df: pd.DataFrame, ax_res, ax_dof):
+    """ms/frame vs pixels (log–log) into ``ax_res`` and vs tracked DOF into ``ax_dof``."""
+    res = df[df["study"] == "resolution"].sort_values("pixels")
+    err = [res["ms_median"] - res["ms_min"], res["ms_max"] - res["ms_median"]]
+    ax_res.errorbar(res["pixels"], res["ms_median"], yerr=err, marker="o", capsize=3)
+    for _, r in res.iterrows():
+        ax_res.annotate(
+            f"{r.width}x{r.height}",
+            (r.pixels, r.ms_median),
+            textcoords="offset points",
+            xytext=(4, -12),
+            fontsize=8,
+        )
+    ax_res.set_xscale("log")
+    ax_res.set_yscale("log")
+    ax_res.set_xlabel("pixels per frame")
+    ax_res.set_ylabel("ms / frame (median, min–max over repeats)")
+    ax_res.set_title("geotrack default + constraints vs resolution")
+    dof = df[df["study"] == "dofs"].sort_values("n_dofs")
+    err = [dof["ms_median"] - dof["ms_min"], dof["ms_max"] - dof["ms_median"]]
+    ax_dof.errorbar(dof["n_dofs"], dof["ms_median"], yerr=err, marker="s", capsize=3)
+    for _, r in dof.iterrows():
+        ax_dof.annotate(
+            r.joints, (r.n_dofs, r.ms_median), textcoords="offset points", xytext=(4, 4), fontsize=8
+        )
+    ax_dof.set_xlabel("tracked degrees of freedom")
+    ax_dof.set_ylabel("ms / frame")
+    if len(dof):
+        ax_dof.set_title(f"vs tracked DOF at {dof.iloc[0].width}x{dof.iloc[0].height}")
+    return ax_res, ax_dof
+
+
+def _format(df: pd.DataFrame) -> str:
+    show = df[
+        [
+            "method",
+            "ms_median",
+            "ms_min",
+            "ms_max",
+            "flow_ms_median",
+            "fit_ms_median",
+            "ratio_to_constrained",
+            "site_err_mm",
+            "mpjpe_mm",
+            "status",
+        ]
+    ].copy()
+    show.columns = [
+        "method",
+        "ms/frame",
+        "min",
+        "max",
+        "flow ms",
+        "fit ms",
+        "x constrained",
+        "site err mm",
+        "MPJPE mm",
+        "status",
+    ]
+    return show.to_string(index=False, float_format=lambda x: f"{x:.2f}", na_rep="–")
+
+
+# -- command line ------------------------------------------------------------------------
+class UsageError(Exception):
+    """A bad command line: main() prints it and returns 1."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="python -m experiments.bench",
+        description="Time and score geotrack against flow-then-fit baselines.",
+    )
+    p.add_argument("--scene", default="door", help="scene name (default door)")
+    p.add_argument(
+        "--frames",
+        type=_positive_int,
+        default=None,
+        help="frames to track (default: the scene's full length)",
+    )
+    p.add_argument("--repeat", type=_positive_int, default=3, help="repeats (default 3)")
+    p.add_argument("--width", type=_positive_int, default=None, help="image width, px")
+    p.add_argument("--height", type=_positive_int, default=None, help="image height, px")
+    p.add_argument("--seed", type=int, default=0, help="render seed (default 0)")
+    p.add_argument(
+        "--methods",
+        default=None,
+        help="comma-separated methods (default all: "
+        + ", ".join(bench_methods())
+        + "; flow-only timings for the baselines among them)",
+    )
+    p.add_argument("--no-scaling", action="store_true", help="skip the scaling study")
+    p.add_argument(
+        "--scaling-frames",
+        type=_positive_int,
+        default=20,
+        help="frames per scaling measurement (default 20)",
+    )
+    p.add_argument("--out", default=None, help=f"output directory (default {OUT})")
+    return p
+
+
+def _check(args) -> list[str]:
+    import sim_scenes
+
+    if args.scene not in sim_scenes.names():
+        raise UsageError(f"unknown --scene {args.scene!r}; valid: {', '.join(sim_scenes.names())}")
+    if (args.width is None) != (args.height is None):
+        raise UsageError("give both --width and --height, or neither")
+    if args.frames is not None and args.frames < 3:
+        raise UsageError(f"--frames must be at least 3 (a tracked clip); got {args.frames}")
+    if args.scaling_frames < 3:
+        raise UsageError(f"--scaling-frames must be at least 3; got {args.scaling_frames}")
+    valid = bench_methods()
+    if args.methods is None:
+        return list(valid)
+    names = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in names if m not in valid]
+    if not names or unknown:
+        raise UsageError(
+            f"unknown method(s) {unknown or args.methods!r} in --methods; valid: {', '.join(valid)}"
+        )
+    return names
+
+
+def run(args) -> int:
+    """Execute parsed arguments; returns the exit code."""
+    import sim_scenes
+
+    names = _check(args)
+    out = Path(args.out) if args.out else OUT
+    seq = sim_scenes.render(
+        args.scene, n_frames=args.frames, width=args.width, height=args.height, seed=args.seed
+    )
+    model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    valid = bench_methods()
+    methods = [valid[n] for n in names]
+    print(
+        f"{args.scene}: {len(seq.frames)} frames {seq.camera.width}x{seq.camera.height}, "
+        f"{model.n_dofs} tracked dofs, {args.repeat} repeats"
+    )
+    results = time_methods(seq, model, methods, args.repeat)
+    flows = sorted(
+        {n.removesuffix("-constrained") for n in names if valid[n].kind == "baseline"},
+        key=list(BASELINES).index,
+    )
+    flow_only = time_flow_only(seq, flows, args.repeat)
+    table = bench_table(seq, model, methods, results, flow_only)
+    path = write_csv(out / f"{args.scene}.csv", table)
+    print(_format(table))
+    print(f"wrote {path}")
+    if not args.no_scaling:
+        import matplotlib.pyplot as plt
+
+        width = args.width or seq.camera.width
+        height = args.height or seq.camera.height
+        sc = scaling_table(
+            args.scene,
+            n_frames=args.scaling_frames,
+            repeat=args.repeat,
+            width=width,
+            height=height,
+            seed=args.seed,
+        )
+        print(
+            sc[
+                [
+                    "study",
+                    "width",
+                    "height",
+                    "joints",
+                    "n_dofs",
+                    "ms_median",
+                    "ms_min",
+                    "ms_max",
+                    "n_points_median",
+                ]
+            ].to_string(index=False, float_format="%.1f")
+        )
+        print(f"wrote {write_csv(out / 'scaling.csv', sc)}")
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        plot_scaling(sc, *axes)
+        print(f"wrote {save_figure(fig, out / 'scaling.png')}")
+        plt.close(fig)
+    return 0
+
+
+def main(argv=None) -> int:
+    try:
+        return run(parser().parse_args(argv))
+    except (UsageError, GeoTrackError) as exc:
+        print(f"python -m experiments.bench: error: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
