@@ -73,7 +73,7 @@ def _draw_sticks(ax, pts, bones, color, lw, label=None, **kw):
         )
 
 
-def plot_stick_overlay(ax, frame, uv_true, uv_est, bones, *, title=None, lw=1.6):
+def plot_stick_overlay(ax, frame, uv_true, uv_est, bones, *, title=None, lw=1.6, box=None):
     """A video frame with the true and the estimated stick figure drawn over it.
 
     Parameters
@@ -84,14 +84,18 @@ def plot_stick_overlay(ax, frame, uv_true, uv_est, bones, *, title=None, lw=1.6)
         Projected joint centres, pixels (u, v).
     bones : list of (int, int)
         From :func:`bones_from_parents`.
+    box : (u0, u1, v0, v1), optional
+        Pixel window to show (default the whole frame).
     """
     ax.imshow(frame, interpolation="nearest")
-    _draw_sticks(ax, uv_true, bones, TRUE_COLOR, lw, "truth")
+    # truth wide underneath, estimate narrow on top: both stay visible where they agree
+    _draw_sticks(ax, uv_true, bones, TRUE_COLOR, 2.2 * lw, "truth")
     _draw_sticks(ax, uv_est, bones, EST_COLOR, lw, "estimate")
     ax.scatter(*np.asarray(uv_est).T, s=6, color=EST_COLOR, zorder=3)
     h, w = frame.shape[:2]
-    ax.set_xlim(-0.5, w - 0.5)
-    ax.set_ylim(h - 0.5, -0.5)
+    u0, u1, v0, v1 = box if box is not None else (-0.5, w - 0.5, -0.5, h - 0.5)
+    ax.set_xlim(u0, u1)
+    ax.set_ylim(v1, v0)
     ax.set_xticks([])
     ax.set_yticks([])
     if title:
@@ -303,10 +307,26 @@ def plot_error_vs_parameter(
     return ax
 
 
+def _crop_box(uvs, w: int, h: int, pad: float = 0.25):
+    """The pixel window around all projected joints (plus ``pad`` of its size), in the image."""
+    pts = np.concatenate([np.asarray(u).reshape(-1, 2) for u in uvs])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    inside = pts[(pts[:, 0] > -w) & (pts[:, 0] < 2 * w) & (pts[:, 1] > -h) & (pts[:, 1] < 2 * h)]
+    if len(inside) == 0:
+        return (-0.5, w - 0.5, -0.5, h - 0.5)
+    lo, hi = inside.min(0), inside.max(0)
+    size = max(float((hi - lo).max()), 20.0)
+    mid = (lo + hi) / 2
+    half = 0.5 * np.maximum(hi - lo, 0.6 * size) + pad * size
+    u0, u1 = max(mid[0] - half[0], -0.5), min(mid[0] + half[0], w - 0.5)
+    v0, v1 = max(mid[1] - half[1], -0.5), min(mid[1] + half[1], h - 0.5)
+    return (u0, u1, v0, v1)
+
+
 def figure_overlays(
-    frames, uv_true, uv_by_method: Mapping[str, np.ndarray], bones, *, every=20, max_rows=6
+    frames, uv_true, uv_by_method: Mapping[str, np.ndarray], bones, *, every=20, max_frames=6
 ):
-    """Paper Figs. 1–4 analogue: rows = frames every ``every``, columns = methods.
+    """Paper Figs. 1–4 analogue: columns = frames every ``every``, rows = methods.
 
     Parameters
     ----------
@@ -315,18 +335,26 @@ def figure_overlays(
     uv_by_method : mapping of method to ndarray of shape (T, J, 2)
         Typically gradient-only beside constrained.
     """
-    idx = np.arange(0, len(frames), max(1, int(every)))[:max_rows]
-    if idx[-1] != len(frames) - 1 and len(idx) < max_rows:
+    idx = np.arange(0, len(frames), max(1, int(every)))[:max_frames]
+    if idx[-1] != len(frames) - 1 and len(idx) < max_frames:
         idx = np.append(idx, len(frames) - 1)
     h, w = frames.shape[1:3]
-    cols = len(uv_by_method)
+    box = _crop_box([uv_true[idx], *[uv[idx] for uv in uv_by_method.values()]], w, h)
+    aspect = (box[3] - box[2]) / (box[1] - box[0])
+    rows = len(uv_by_method)
     fig, axes = plt.subplots(
-        len(idx), cols, figsize=(2.6 * cols, 2.6 * len(idx) * h / w + 0.4), squeeze=False
+        rows, len(idx), figsize=(2.6 * len(idx) / aspect, 2.6 * rows + 0.3), squeeze=False
     )
-    for r, i in enumerate(idx):
-        for c, (name, uv) in enumerate(uv_by_method.items()):
+    for r, (name, uv) in enumerate(uv_by_method.items()):
+        for c, i in enumerate(idx):
             plot_stick_overlay(
-                axes[r, c], frames[i], uv_true[i], uv[i], bones, title=f"{name}, frame {i}"
+                axes[r, c],
+                frames[i],
+                uv_true[i],
+                uv[i],
+                bones,
+                title=f"{name}, frame {i}",
+                box=box,
             )
     axes[0, 0].legend(loc="lower left", fontsize=6, framealpha=0.7)
     fig.tight_layout()
