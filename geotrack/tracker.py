@@ -120,7 +120,7 @@ class TrackerOptions:
     erosion_px: int = 1
     point_stride: int = 1
     damping: float = 1e-4
-    step_tolerance: float = 1e-5
+    step_tolerance: float = 1e-4
     max_step: float = 0.3
     max_frame_motion: float = 1.0
     min_points_fraction: float = 0.2

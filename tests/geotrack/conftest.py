@@ -18,7 +18,7 @@ _VISUAL = """
     <quality shadowsize="0"/>
   </visual>
   <asset>
-    <texture name="noise" type="2d" builtin="flat" width="256" height="256"
+    <texture name="noise" type="2d" builtin="flat" width="32" height="32"
              rgb1="0.15 0.15 0.15" mark="random" random="0.5" markrgb="0.95 0.95 0.95"/>
     <material name="skin" texture="noise" texuniform="true" texrepeat="3 3" specular="0"
               rgba="1 1 1 1"/>

@@ -1,0 +1,194 @@
+"""The tracking engine on the small textured arm (tests/geotrack/conftest.py)."""
+
+import inspect
+import logging
+
+import numpy as np
+import pytest
+
+import geotrack
+from tests.geotrack.conftest import ARM_Q0, render_clip
+
+O = geotrack.TrackerOptions
+
+
+def _palm_error_mm(arm, qpos, truth):
+    est = np.array([arm.site_positions(q, ["palm"])[0] for q in qpos])
+    ref = np.array([arm.site_positions(q, ["palm"])[0] for q in truth])
+    return np.linalg.norm(est - ref, axis=1) * 1e3
+
+
+def test_track_sees_no_ground_truth():
+    params = list(inspect.signature(geotrack.track).parameters)
+    assert params == ["frames", "camera", "model", "q0", "constraints", "options", "callback"]
+
+
+@pytest.mark.parametrize("options", [O.paper(), O()], ids=["paper", "default"])
+def test_zero_motion_gives_exactly_zero_update(arm, arm_camera, options):
+    frame = render_clip(arm, arm_camera, [ARM_Q0])[0]
+    res = geotrack.track(np.stack([frame, frame]), arm_camera, arm, ARM_Q0, options=options)
+    assert np.array_equal(res.qpos[1], ARM_Q0)
+    assert res.status is geotrack.TrackStatus.OK
+
+
+@pytest.mark.parametrize(
+    "dq",
+    [[0.01, 0, 0, 0, 0], [0, -0.01, 0, 0, 0], [0, 0, 0.012, 0, 0], [0.006, 0.006, -0.006, 0, 0]],
+    ids=["yaw", "pitch", "elbow", "mixed"],
+)
+def test_one_literal_step_recovers_small_motion(arm, arm_camera, dq):
+    q1 = arm.integrate(ARM_Q0, dq)
+    frames = render_clip(arm, arm_camera, [ARM_Q0, q1])
+    res = geotrack.track(frames, arm_camera, arm, ARM_Q0, options=O.paper())
+    got = arm.difference(res.qpos[1], ARM_Q0)[:3]
+    # ~0.5 px image motion. Worst dof error relative to the motion, measured: one literal
+    # step 2.4–5.7 %, Gauss–Newton + pyramid 1.0–6.6 % (what remains is the renderer's
+    # texture resampling, not linearisation). Bounds: 12 % (×2 margin).
+    np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.12 * np.abs(dq).max())
+    res = geotrack.track(frames, arm_camera, arm, ARM_Q0)
+    got = arm.difference(res.qpos[1], ARM_Q0)[:3]
+    np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.12 * np.abs(dq).max())
+
+
+@pytest.fixture(scope="module")
+def circle_clip(arm, arm_camera):
+    """The palm on a circle (shoulder yaw only moves): it stays on the cylinder about the
+    yaw axis through the shoulder and on the horizontal plane at its height (door-like)."""
+    q = np.tile(ARM_Q0, (24, 1))
+    q[:, 0] += 0.35 * np.sin(np.linspace(0, np.pi, 24))
+    palm = arm.site_positions(q[0], ["palm"])[0]
+    cons = (
+        geotrack.SiteConstraint(
+            "palm", geotrack.Cylinder([0, 0, 0], [0, 0, 1], np.hypot(*palm[:2]))
+        ),
+        geotrack.SiteConstraint("palm", geotrack.Plane([0, 0, 1], palm[2])),
+    )
+    return render_clip(arm, arm_camera, q), q, cons
+
+
+def test_paper_mode_keeps_constrained_site_within_1mm(arm, arm_camera, circle_clip):
+    frames, truth, cons = circle_clip
+    # One solve per frame leaves the conflict between under-shooting pixel rows and the
+    # constraint rows in the pose; measured max distance: 2.6 mm at w = 1, 0.44 mm at
+    # w = 3, 0.03 mm at w = 10 (the default Gauss–Newton tracker: 0.22 mm at w = 1).
+    cons = tuple(geotrack.SiteConstraint(c.site, c.surface, 3.0) for c in cons)
+    res = geotrack.track(frames, arm_camera, arm, truth[0], constraints=cons, options=O.paper())
+    dist = np.array([d.constraint_distance_m for d in res.diagnostics])
+    assert dist.max() < 1e-3
+    palm = np.array([arm.site_positions(q, ["palm"])[0] for q in res.qpos])
+    for c in cons:
+        assert c.surface.distance(palm).max() < 1e-3
+
+
+def test_default_tracker_follows_the_arm(arm, arm_camera, arm_clip):
+    frames, truth = arm_clip
+    res = geotrack.track(frames, arm_camera, arm, truth[0])
+    assert res.status is geotrack.TrackStatus.OK
+    err = _palm_error_mm(arm, res.qpos, truth)
+    rmse = np.degrees(np.sqrt(np.mean((res.qpos - truth) ** 2, axis=0)))
+    # measured on this clip (20 frames, 160x120, ≤ 3.1°/frame, 2026-12-12): palm mean
+    # 1.91 mm, max 2.56 mm; RMSE shoulder/elbow ≤ 0.18°, wrist 0.91° / 1.18° (the hand is
+    # ~12 px wide). Bounds: about ×2.
+    assert err.mean() < 4.0 and err.max() < 5.5
+    assert rmse[:3].max() < 0.5 and rmse.max() < 2.5
+    d = res.diagnostics
+    assert len(d) == len(frames) and all(x.n_points > 500 for x in d)
+    assert all(x.iterations >= 3 for x in d[1:]) and np.isnan(d[1].constraint_distance_m)
+
+
+@pytest.mark.parametrize("options", [O.paper(), O()], ids=["paper", "default"])
+def test_constraints_help_gradient_only(arm, arm_camera, circle_clip, options):
+    frames, truth, cons = circle_clip
+    free = geotrack.track(frames, arm_camera, arm, truth[0], options=options)
+    held = geotrack.track(frames, arm_camera, arm, truth[0], constraints=cons, options=options)
+    e_free = _palm_error_mm(arm, free.qpos, truth).mean()
+    e_held = _palm_error_mm(arm, held.qpos, truth).mean()
+    # measured palm error mean without / with the cylinder + plane (w = 1): paper
+    # 8.26 / 4.07 mm (ratio 0.49), default 1.58 / 0.91 mm (ratio 0.58). Bound: ratio 0.75.
+    assert e_held < 0.75 * e_free
+
+
+def test_callback_and_diagnostics(arm, arm_camera, arm_clip):
+    frames, truth = arm_clip
+    seen = []
+    res = geotrack.track(
+        frames[:4], arm_camera, arm, truth[0], options=O.paper(), callback=seen.append
+    )
+    assert seen == [0, 1, 2, 3]
+    assert res.qpos.shape == (4, 5)
+    assert all(isinstance(d, geotrack.FrameDiagnostics) for d in res.diagnostics)
+    with pytest.raises(AttributeError):
+        res.diagnostics[0].status = None  # frozen
+
+
+def test_divergence_is_reported_not_returned(arm, arm_camera, arm_clip, caplog):
+    frames, truth = arm_clip
+    with caplog.at_level(logging.WARNING, logger="geotrack"):
+        res = geotrack.track(
+            frames[:3], arm_camera, arm, truth[0], options=O(max_frame_motion=1e-4)
+        )
+    assert [d.status for d in res.diagnostics[1:]] == [geotrack.FrameStatus.DIVERGED] * 2
+    assert res.status is geotrack.TrackStatus.LOST
+    assert np.array_equal(res.qpos[2], truth[0])  # held at the prediction, not garbage
+    assert "update exploded" in caplog.text
+    res = geotrack.track(frames[:3], arm_camera, arm, truth[0], options=O(min_points_fraction=2.0))
+    assert res.diagnostics[1].status is geotrack.FrameStatus.FEW_POINTS
+
+
+def test_bad_inputs_raise_clear_errors(arm, arm_camera, arm_clip):
+    frames, truth = arm_clip
+    q0 = truth[0]
+    err = geotrack.GeoTrackError
+    with pytest.raises(err, match=r"frames must have shape \(T, H, W, 3\)"):
+        geotrack.track(frames[..., :2], arm_camera, arm, q0)
+    with pytest.raises(err, match="but the camera is 160x120"):
+        geotrack.track(frames[:, :60], arm_camera, arm, q0)
+    bad = frames[:2].astype(np.float32)
+    bad[1, 3, 3, 0] = np.nan
+    with pytest.raises(err, match="NaN"):
+        geotrack.track(bad, arm_camera, arm, q0)
+    with pytest.raises(err, match=r"q0 must have shape \(5,\)"):
+        geotrack.track(frames[:2], arm_camera, arm, q0[:4])
+    with pytest.raises(err, match="unknown site.*'palm'"):
+        cons = [geotrack.SiteConstraint("grip_r", geotrack.Plane([0, 0, 1], 0))]
+        geotrack.track(frames[:2], arm_camera, arm, q0, constraints=cons)
+    with pytest.raises(err, match="BodyModel.from_xml"):
+        geotrack.track(frames[:2], arm_camera, "arm.xml", q0)
+    with pytest.raises(err, match="iterations must be an int >= 1"):
+        O(iterations=0)
+    with pytest.raises(err, match="damping must be a number >= 0"):
+        O(damping=-1.0)
+
+
+def test_grey_and_float_frames_agree_with_uint8(arm, arm_camera, arm_clip):
+    frames, truth = arm_clip
+    a = geotrack.track(frames[:3], arm_camera, arm, truth[0], options=O.paper())
+    b = geotrack.track(
+        frames[:3].astype(np.float32) / 255, arm_camera, arm, truth[0], options=O.paper()
+    )
+    np.testing.assert_allclose(a.qpos, b.qpos, atol=1e-6)
+    grey = frames[:3].mean(axis=3).astype(np.float32) / 255
+    c = geotrack.track(grey, arm_camera, arm, truth[0], options=O.paper())
+    assert np.abs(c.qpos - a.qpos).max() < 0.01  # mean vs BT.601 weights on grey texture
+
+
+def test_each_component_switches_alone(arm, arm_camera, arm_clip):
+    frames, truth = arm_clip
+    base = O()
+    ref = geotrack.track(frames[:6], arm_camera, arm, truth[0], options=base)
+    for change in [
+        dict(reference=False),
+        dict(template_refresh=False),
+        dict(brightness_gain_offset=False),
+        dict(robust=False),
+        dict(constant_velocity=True),
+        dict(pyramid_levels=1),
+        dict(iterations=2),
+        dict(point_stride=2),
+        dict(smoothing_sigma=0.0),
+        dict(erosion_px=2),
+    ]:
+        opt = O(**{**base.__dict__, **change})
+        res = geotrack.track(frames[:6], arm_camera, arm, truth[0], options=opt)
+        assert np.all(np.isfinite(res.qpos)), change
+        assert not np.array_equal(res.qpos, ref.qpos), change  # the switch is wired

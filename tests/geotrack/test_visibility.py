@@ -1,0 +1,48 @@
+"""Model pixels from the rendered segmentation and depth lie on the model's surface."""
+
+import numpy as np
+import pytest
+
+import geotrack
+from geotrack.visibility import ModelRenderer, eroded_labels
+from tests.geotrack.conftest import ARM_Q0
+
+
+def _capsule_distance(local, a, b, radius):
+    ab = np.asarray(b, float) - a
+    s = np.clip((local - a) @ ab / (ab @ ab), 0, 1)
+    return np.linalg.norm(local - (a + s[:, None] * ab), axis=1) - radius
+
+
+@pytest.mark.parametrize("shift", [0.0, 7.0])
+def test_back_projected_pixels_lie_on_the_capsules(arm, arm_camera, shift):
+    # an off-centre principal point and fx != fy check the frustum built from K
+    K = arm_camera.K.copy()
+    K[0, 2] += shift
+    K[0, 0] *= 1.0 + shift / 100
+    cam = geotrack.Camera(K, arm_camera.R, arm_camera.t, 160, 120)
+    r = ModelRenderer(arm, cam)
+    try:
+        pts, uv, z, geom, depth = r.visible_points(ARM_Q0, erosion_px=1)
+    finally:
+        r.close()
+    assert len(pts) > 800
+    xpos, xmat = arm.body_poses(ARM_Q0)
+    np.testing.assert_allclose(cam.project(pts.world(xpos, xmat)), uv, atol=1e-9)
+    capsules = {"upper": ([0, 0, 0], [0.3, 0, 0], 0.05), "lower": ([0, 0, 0], [0.25, 0, 0], 0.04)}
+    for name, (a, b, rad) in capsules.items():
+        sel = pts.geom == arm.model.geom(name).id
+        d = _capsule_distance(pts.local[sel], np.asarray(a, float), b, rad)
+        # measured: mean 0.2 mm, max 0.55 mm (depth-buffer precision at 0.8 m); a 1 px
+        # principal-point error puts them up to 4.2 mm (mean 1.3 mm) off the surface
+        assert np.abs(d).max() < 1.5e-3
+    assert np.all(np.isinf(depth[geom < 0]))
+
+
+def test_erosion_removes_boundary_pixels():
+    labels = -np.ones((10, 10), np.int32)
+    labels[2:8, 2:5] = 0
+    labels[2:8, 5:8] = 1
+    keep = eroded_labels(labels, 1)
+    assert keep.sum() == 4 * 1 * 2  # each 6x3 block keeps its 4x1 interior
+    assert np.array_equal(eroded_labels(labels, 0), labels >= 0)
