@@ -28,9 +28,21 @@ Scaling (unless ``--no-scaling``): geotrack ``constrained`` per frame at 320x240
 and 1280x960 (``--scaling-frames`` frames each), and at the default resolution with the
 right arm's joints only, the scene's tracked joints, and every joint of the body →
 ``results/bench/scaling.csv`` and ``scaling.png``.
+
+BLAS threads: run as ``python -m experiments.bench`` the module sets
+``OPENBLAS_NUM_THREADS=1`` (unless already set) before numpy is imported. The solves are
+tiny (n_dofs ≤ 40), and on the shared 2-core machine waking OpenBLAS's thread pool for each
+of them cost ~10 ms under load (measured 2026-12-12: one 4-iteration fit of 5,400 points,
+110 ms with the default pool, 33 ms with one thread). OpenCV keeps its own threads
+(``cv2.getNumThreads()``, recorded in the CSV), as a user's flow would.
 """
 
 from __future__ import annotations
+
+import os
+
+if __name__ == "__main__":
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import sys
@@ -39,6 +51,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 
@@ -194,6 +207,8 @@ def bench_table(seq, model, methods, results, flow_only) -> pd.DataFrame:
         "width": seq.camera.width,
         "height": seq.camera.height,
         "n_frames": len(seq.frames),
+        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "opencv_threads": cv2.getNumThreads(),
     }
     rows = []
     for m in methods:
@@ -234,6 +249,8 @@ def bench_table(seq, model, methods, results, flow_only) -> pd.DataFrame:
         "scene",
         "width",
         "height",
+        "blas_threads",
+        "opencv_threads",
         "n_frames",
         "method",
         "kind",
@@ -462,7 +479,8 @@ def run(args) -> int:
     methods = [valid[n] for n in names]
     print(
         f"{args.scene}: {len(seq.frames)} frames {seq.camera.width}x{seq.camera.height}, "
-        f"{model.n_dofs} tracked dofs, {args.repeat} repeats"
+        f"{model.n_dofs} tracked dofs, {args.repeat} repeats; OPENBLAS_NUM_THREADS="
+        f"{os.environ.get('OPENBLAS_NUM_THREADS')}, OpenCV threads {cv2.getNumThreads()}"
     )
     results = time_methods(seq, model, methods, args.repeat)
     flows = sorted(
