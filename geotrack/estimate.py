@@ -16,7 +16,10 @@ that round's tracking.
 
 This only works if the constraint weight leaves the image evidence a say: with a very
 large weight every surface is met exactly and the distance no longer tells good surfaces
-from bad ones.
+from bad ones — it can keep falling while the surface slides along a poorly determined
+direction (a short arc's centre/radius trade-off). And the alternation cannot remove what
+the images do not contradict: a tracker's slow drift in weakly observed directions ends up
+in the surface (measured: a palm's ~4 mm drift tilted a fitted plane by ~1.2°).
 
 Nothing here reads ground truth: the inputs are the frames, the camera, the body model, the
 first pose and the constraint *family*.
@@ -211,7 +214,7 @@ def estimate_surface(
     site: str | Sequence[str],
     family: str,
     initial=None,
-    weight: float = 1.0,
+    weight: float = 0.3,
     options=None,
     max_rounds: int = 10,
     key_poses=None,
@@ -242,8 +245,11 @@ def estimate_surface(
     initial : Plane, Sphere, Cylinder or Curve(Cylinder, Plane), optional
         A first surface; skips the start run.
     weight : float
-        Weight ``w_i`` of every constraint row (eq. 9), in the tracker's units (see
-        :class:`geotrack.SiteConstraint`). Keep it moderate: see the module docstring.
+        Weight ``w_i`` of every constraint row (eq. 9), relative to the pixel block (see
+        :class:`geotrack.SiteConstraint`). Keep it moderate (module docstring): on the test
+        arm's door-like circle, w = 0.3 moved the hinge axis from 7.7 to 3.4 mm off and the
+        radius error from 7.4 to 0.9 mm, while w = 1 let the circle slide to 14 mm / 13 mm
+        with the distance still falling (tests/geotrack/test_estimate.py).
     options : TrackerOptions, optional
         Tracker options for every run.
     max_rounds : int

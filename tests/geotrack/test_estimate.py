@@ -15,11 +15,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy.optimize import least_squares
 
 import geotrack
 from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
 from geotrack.estimate import EstimateStatus, _estimate, estimate_surface
 from geotrack.fitting import DegenerateFitError
+from tests.geotrack.conftest import ARM_Q0, render_clip
 
 
 class PointBody:
@@ -267,3 +269,87 @@ def test_public_function_calls_geotrack_track(monkeypatch):
     est = estimate_surface(FRAMES, None, body, fake.truth[0], site="foot", family="plane")
     assert len(fake.calls) == 1 + len(est.rounds)
     assert isinstance(est.surface, Plane) and not isinstance(est.surface, Sphere)
+
+
+# -- end to end: the real tracker on the textured arm (tests/geotrack/conftest.py) ----------
+def _palm_on_horizontal_plane(arm, n_frames):
+    """Arm poses (T, 5) whose palm sweeps an area of the horizontal plane through its
+    ARM_Q0 position: yaw 0.4 rad while the reach shrinks and grows by 12 cm, shoulder
+    pitch and elbow solved (least squares) to hold the palm's height. Returns (qpos, height)."""
+    p0 = arm.site_positions(ARM_Q0, ["palm"])[0]
+    s = np.linspace(0, 1, n_frames)
+    reach = np.hypot(*p0[:2]) - 0.12 * np.sin(np.pi * s)
+    qpos = np.tile(ARM_Q0, (n_frames, 1))
+    qpos[:, 0] += 0.4 * np.sin(np.pi / 2 * s)
+    x = ARM_Q0[1:3].copy()
+    for t in range(n_frames):
+
+        def gap(v, t=t):
+            q = qpos[t].copy()
+            q[1:3] = v
+            p = arm.site_positions(q, ["palm"])[0]
+            return [p[2] - p0[2], np.hypot(*p[:2]) - reach[t]]
+
+        x = least_squares(gap, x, xtol=1e-14, ftol=1e-14).x
+        qpos[t, 1:3] = x
+    return qpos, float(p0[2])
+
+
+def _palm_on_circle(n_frames):
+    """Arm poses (T, 5) turning the shoulder yaw only: the palm runs on a horizontal circle
+    around the world z axis (the yaw axis), like a door handle around its hinge."""
+    qpos = np.tile(ARM_Q0, (n_frames, 1))
+    qpos[:, 0] += 0.5 * np.sin(np.linspace(0, np.pi / 2, n_frames))
+    return qpos
+
+
+def _palms(arm, qpos):
+    return np.array([arm.site_positions(q, ["palm"])[0] for q in qpos])
+
+
+@pytest.mark.slow
+def test_estimate_surface_end_to_end_plane(arm, arm_camera):
+    qpos, height = _palm_on_horizontal_plane(arm, 30)
+    frames = render_clip(arm, arm_camera, qpos)
+    truth = _palms(arm, qpos)
+    assert np.ptp(truth[:, 2]) < 1e-6  # the clip is what it claims
+    est = estimate_surface(
+        frames, arm_camera, arm, qpos[0], site="palm", family="plane", weight=0.3
+    )
+    assert est.status is EstimateStatus.CONVERGED and est.initial_source == "gradient-only"
+    tilt = _angle_deg(est.surface.normal, np.array([0.0, 0.0, 1.0]))
+    height_err = abs(est.surface.signed_distance(truth).mean())  # at the palm's positions
+    # Measured 2026-12-12 (30 frames, 160x120, w = 0.3): tilt 1.15°, height error 2.6 mm,
+    # converged in 3 rounds from the gradient-only fit (1.17°, 2.6 mm). The tilt is the
+    # tracker's slow drift of the palm (wrist roll/pitch of a small hand, ~4 mm mean) which
+    # the images do not contradict. Bars: measured + 0.85° / + 2.4 mm for tracker changes.
+    assert tilt < 2.0
+    assert height_err < 0.005
+    # the constrained track is no worse than the gradient-only one
+    err = np.linalg.norm(_palms(arm, est.track.qpos) - truth, axis=1).mean()
+    err0 = np.linalg.norm(_palms(arm, est.initial_track.qpos) - truth, axis=1).mean()
+    assert err < err0 + 0.0005
+
+
+@pytest.mark.slow
+def test_estimate_surface_end_to_end_door_circle(arm, arm_camera):
+    qpos = _palm_on_circle(30)
+    frames = render_clip(arm, arm_camera, qpos)
+    truth = _palms(arm, qpos)
+    radius = np.hypot(*truth[0, :2])
+    est = estimate_surface(
+        frames, arm_camera, arm, qpos[0], site="palm", family="circle", direction=(0, 0, 1),
+        weight=0.3,
+    )  # fmt: skip
+    assert est.status is EstimateStatus.CONVERGED
+    cyl, plane = est.surface.a, est.surface.b
+    # Measured 2026-12-12 (30 frames, 160x120, w = 0.3, a 0.5 rad = 29° arc): the rounds
+    # moved the hinge axis from 7.7 to 3.4 mm off the true one and the radius error from
+    # 7.4 to 0.9 mm (0.16 %); height error 2.1 mm throughout.
+    # Bars: the issue's full-sequence targets where they are looser than measured + margin
+    # (radius 2 %, height 5 mm), 15 mm for the axis position (a 29° arc pins it poorly:
+    # test_fitting's covariance gives ~3 mm std per mm of noise).
+    np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
+    assert np.hypot(*cyl.point[:2]) < 0.015
+    assert abs(cyl.radius - radius) < 0.02 * radius
+    assert abs(plane.offset - truth[0, 2]) < 0.005
