@@ -14,6 +14,20 @@ _gl.select_backend()  # before anything imports mujoco
 from geotrack.body_model import BodyModel  # noqa: E402
 from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
+from geotrack.estimate import (  # noqa: E402
+    EstimateRound,
+    EstimateStatus,
+    SurfaceEstimate,
+    estimate_surface,
+)
+from geotrack.fitting import (  # noqa: E402
+    DegenerateFitError,
+    SurfaceFit,
+    fit_circle,
+    fit_cylinder,
+    fit_plane,
+    fit_sphere,
+)
 from geotrack.surfaces import (  # noqa: E402
     Curve,
     Cylinder,
@@ -53,4 +67,14 @@ __all__ = [
     "FrameDiagnostics",
     "FrameStatus",
     "TrackStatus",
+    "estimate_surface",
+    "SurfaceEstimate",
+    "EstimateRound",
+    "EstimateStatus",
+    "fit_plane",
+    "fit_sphere",
+    "fit_cylinder",
+    "fit_circle",
+    "SurfaceFit",
+    "DegenerateFitError",
 ]
