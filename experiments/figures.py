@@ -171,6 +171,10 @@ def plot_series_vs_frame(
         np.nanmax(np.asarray(y, dtype=float), initial=0.0) > 0 for y in curves.values()
     ):
         ax.set_yscale("log")  # zeros (frame 0, the given pose) are simply not drawn
+        # rounding noise (~1e-12 at frame 0) must not stretch the axis: floor at 1e-3
+        positive = np.concatenate([np.asarray(y, dtype=float) for y in curves.values()])
+        positive = positive[np.isfinite(positive) & (positive > 0)]
+        ax.set_ylim(bottom=max(float(np.percentile(positive, 1)) * 0.5, 1e-3))
     ax.set_xlabel("frame")
     ax.set_ylabel(ylabel)
     if title:

@@ -17,6 +17,7 @@ every frame (it drives the progress bar; ``run`` counts repeated passes over the
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ import numpy as np
 
 import geotrack
 from geotrack.errors import GeoTrackError
+from geotrack.estimate import estimate_surface
 from geotrack.surfaces import Curve, SiteConstraint, locus_to_dict
 
 __all__ = [
@@ -235,18 +237,21 @@ def _as_constraints(site: str, surface, weight: float) -> tuple:
     return (SiteConstraint(site, surface, weight),)
 
 
+_ESTIMATE_WEIGHT = float(inspect.signature(estimate_surface).parameters["weight"].default)
+
+
 def _estimated(ctx: MethodContext) -> MethodOutput:
     """Default tracker + surfaces estimated by geotrack.estimate_surface (section 3).
 
-    Sites on the same true locus (the skier's four ski points on one slope) share one
-    estimated surface, fitted to the union of their trajectories; the family (plane,
-    circle, ...) is the only thing taken from the constraint description, the start is a
-    gradient-only run. Several such groups are estimated one after the other, each with
+    The constraint weight is estimate_surface's own default (measured by its author: a
+    weight that leaves the image evidence a say, so the trajectory-to-surface distance
+    can tell good surfaces from bad), times ``ctx.weight_scale``. Sites on the same true
+    locus (the skier's four ski points on one slope) share one estimated surface, fitted to
+    the union of their trajectories; the family (plane, circle, ...) is the only thing taken
+    from the constraint description, the start is a gradient-only run. Several such groups are estimated one after the other, each with
     the surfaces estimated before as known constraints; the last group's final track is
     the method's result. The time per frame is the total over all runs / T.
     """
-    from geotrack.estimate import estimate_surface
-
     groups: dict[str, list] = {}
     for site, cons in site_groups(ctx.constraints).items():
         key = repr([locus_to_dict(c.surface) for c in cons])
@@ -259,7 +264,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     for members in groups.values():
         sites = tuple(site for site, _ in members)
         loci = [c.surface for c in members[0][1]]
-        weight = float(np.mean([c.weight for _, cons in members for c in cons])) * ctx.weight_scale
+        weight = _ESTIMATE_WEIGHT * ctx.weight_scale
         callback = None if ctx.callback is None else (lambda run, i: ctx.callback(i, run))
         est = estimate_surface(
             ctx.frames,

@@ -201,7 +201,11 @@ def write_figures(out: Path, seq, model, results: Mapping, *, every=None) -> lis
     travel = np.linalg.norm(truth.bodies[-1, truth.root] - truth.bodies[0, truth.root])
     spread = None if travel > 0.5 else np.array([0.35, 0.0, 0.0])  # door opener barely walks
     fig = F.figure_chronophotograph(
-        truth.bodies, {n: est_bodies[n] for n in pair}, bones, every=max(1, t // 7), spread=spread
+        truth.bodies,
+        {n: est_bodies[n] for n in pair},
+        bones,
+        every=max(1, -(-t // 6)),
+        spread=spread,
     )
     paths.append(save_figure(fig, out / "fig_chronophotograph.png"))
     plt.close(fig)
