@@ -248,8 +248,9 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     can tell good surfaces from bad), times ``ctx.weight_scale``. Sites on the same true
     locus (the skier's four ski points on one slope) share one estimated surface, fitted to
     the union of their trajectories; the family (plane, circle, ...) is the only thing taken
-    from the constraint description, the start is a gradient-only run. Several such groups are estimated one after the other, each with
-    the surfaces estimated before as known constraints; the last group's final track is
+    from the constraint description, the start is a gradient-only run. Several such groups
+    are estimated one after the other, each with the surfaces estimated before as known
+    constraints; the last group's final track is
     the method's result. The time per frame is the total over all runs / T.
     """
     groups: dict[str, list] = {}
