@@ -18,8 +18,14 @@ Robust loss
     (redescending: far points stop pulling) then recovers the surface — measured in
     tests/geotrack/test_fitting.py.
 
-Degenerate point sets (too few, coincident, collinear for a plane or circle, (nearly)
-coplanar for a sphere) raise :class:`DegenerateFitError`. A point set the refinement cannot
+Degenerate point sets (too few, coincident, collinear for a plane or circle, flat for a
+sphere or cylinder) raise :class:`DegenerateFitError`. "Flat" means the points' RMS
+thickness normal to their best plane is below ``min_thickness`` (default 5 %) of their RMS
+extent: the points are then a plane section of the surface, which leaves a sphere's centre
+on a whole line and a cylinder's axis tilt to a second-order effect (a section at tilt θ
+is an ellipse with axes r and r/cos θ), so any drift in them decides the fit — measured:
+a cylinder fitted to a tracked door-handle arc came out tilted 36° with a 14 cm radius
+error. Use :func:`fit_circle` for such points. A point set the refinement cannot
 pin down — the Gauss–Newton matrix ``JᵀJ`` at the solution is (numerically) singular, or
 the radius' standard error ``σ_r = σ · sqrt((JᵀJ)⁻¹_rr)`` (σ = 1.4826 × the median absolute
 residual, J weighted by the robust loss) exceeds ``max_radius_error`` of
@@ -54,6 +60,8 @@ _LOSSES = ("linear", "soft_l1", "huber", "cauchy")
 _RTOL = 1e-6
 # Default bound on the relative standard error of a fitted radius (see module docstring).
 _MAX_RADIUS_ERROR = 0.1
+# Default thickness / extent below which points are too flat for a sphere or cylinder.
+_MIN_THICKNESS = 0.05
 
 
 class DegenerateFitError(GeoTrackError):
@@ -112,6 +120,19 @@ def _spread(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     _, s, vt = np.linalg.svd(p - c, full_matrices=False)
     s = np.concatenate([s, np.zeros(3 - len(s))])
     return c, s, vt
+
+
+def _check_thick(s: np.ndarray, min_thickness: float, what: str) -> None:
+    """Raise unless the RMS thickness s[2] is at least ``min_thickness`` of the extent s[0]."""
+    if not (np.isfinite(min_thickness) and min_thickness >= 0):
+        raise GeoTrackError(f"min_thickness must be a fraction >= 0; got {min_thickness!r}")
+    if s[2] <= max(min_thickness, _RTOL) * s[0]:
+        raise DegenerateFitError(
+            f"points are (nearly) coplanar (thickness {s[2] / max(s[0], 1e-300):.1%} of their "
+            f"extent, below min_thickness={min_thickness:g}), so they do not determine a "
+            f"{what}: a plane section leaves it free. Fit a circle (fit_circle) to planar "
+            f"points, or use points that leave their plane."
+        )
 
 
 def _size(s: np.ndarray, p: np.ndarray) -> float:
@@ -270,6 +291,7 @@ def fit_sphere(
     loss: str = "soft_l1",
     f_scale: float = 0.01,
     max_radius_error: float = _MAX_RADIUS_ERROR,
+    min_thickness: float = _MIN_THICKNESS,
 ) -> SurfaceFit:
     """Fit a sphere ``|x − c| = r`` to points.
 
@@ -284,6 +306,8 @@ def fit_sphere(
         Robust loss and its scale in metres (module docstring).
     max_radius_error : float
         Largest accepted relative standard error of the radius (module docstring).
+    min_thickness : float
+        Smallest accepted RMS thickness / RMS extent of the points (module docstring).
 
     Returns
     -------
@@ -293,17 +317,13 @@ def fit_sphere(
     Raises
     ------
     DegenerateFitError
-        Too few points, (nearly) coplanar points (a circle lies on a whole family of
-        spheres), or a radius the points barely determine.
+        Too few points, flat points (a circle lies on a whole family of spheres), or a
+        radius the points barely determine.
     """
     loss, f_scale = _robust(loss, f_scale)
     p = _points(points, 4, "sphere")
     c, s, _ = _spread(p)
-    if s[2] <= _RTOL * max(s[0], 1e-300):
-        raise DegenerateFitError(
-            "points are (nearly) coplanar, so they lie on a whole family of spheres; use points "
-            "that leave their plane, or fit a circle (fit_circle) instead."
-        )
+    _check_thick(s, min_thickness, "sphere")
     c0, r0 = _kasa(p - c)
 
     def fun(x):
@@ -334,6 +354,7 @@ def fit_cylinder(
     loss: str = "soft_l1",
     f_scale: float = 0.01,
     max_radius_error: float = _MAX_RADIUS_ERROR,
+    min_thickness: float = _MIN_THICKNESS,
 ) -> SurfaceFit:
     """Fit an infinite circular cylinder (point on axis, axis, radius) to points.
 
@@ -349,7 +370,7 @@ def fit_cylinder(
         World frame, metres; N ≥ 5.
     axis_hint : array_like of shape (3,), optional
         A guess of the axis direction (e.g. ``(0, 0, 1)`` for a door hinge); it is refined.
-    loss, f_scale, max_radius_error
+    loss, f_scale, max_radius_error, min_thickness
         As for :func:`fit_sphere`.
 
     Returns
@@ -361,9 +382,9 @@ def fit_cylinder(
     Raises
     ------
     DegenerateFitError
-        Too few points, (nearly) collinear points, or a cylinder the points barely determine
-        (a short arc of a planar circle leaves the axis tilt nearly free: pass
-        ``axis_hint`` or use :func:`fit_circle`).
+        Too few points, (nearly) collinear or flat points (an arc of a planar circle leaves
+        the axis tilt free: use :func:`fit_circle`), or a radius the points barely
+        determine.
     """
     loss, f_scale = _robust(loss, f_scale)
     p = _points(points, 5, "cylinder")
@@ -373,6 +394,7 @@ def fit_cylinder(
             "points are (nearly) collinear or coincident, so they do not determine a cylinder; "
             "use points spread around the surface."
         )
+    _check_thick(s, min_thickness, "cylinder")
 
     def attempt(a0):
         # algebraic circle fit of the points projected along a0, then the robust refinement
@@ -393,7 +415,7 @@ def fit_cylinder(
     res, (a, point, r) = min(tries, key=lambda t: t[0].cost)
     extent = s[0] / np.sqrt(len(p))
     scale = np.array([extent, extent, 1.0, 1.0, 1.0])
-    _check(res, scale, "cylinder", 4, max_radius_error, ", pass axis_hint, or use fit_circle")
+    _check(res, scale, "cylinder", 4, max_radius_error, ", or pass axis_hint")
     a = _oriented(a)
     point = point + ((c - point) @ a) * a
     cyl = Cylinder(point, a, abs(r))

@@ -238,6 +238,17 @@ def test_a_site_that_does_not_move_is_degenerate(caplog):
     assert "gives no plane" in caplog.text
 
 
+def test_cylinder_family_on_a_planar_arc_is_degenerate():
+    """A door handle's arc is flat: it gives a circle, not a free cylinder."""
+    body = PointBody({"grip": [0, 0, 0]})
+    th = np.linspace(0.1, 1.3, 60)
+    truth = np.column_stack([0.75 * np.cos(th), 0.75 * np.sin(th), np.ones(60)])
+    fake = FakeTracker(body, truth)
+    est = _run(fake, body, site="grip", family="cylinder", direction=(0, 0, 1))
+    assert est.status is EstimateStatus.DEGENERATE and est.surface is None
+    assert "fit_circle" in est.message
+
+
 def test_bad_arguments_are_named():
     body = PointBody({"foot": [0, 0, 0]})
     fake = FakeTracker(body, _on_plane(TRUE_PLANE))

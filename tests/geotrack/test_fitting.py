@@ -218,10 +218,16 @@ def test_fit_sphere_degenerate():
     circle = np.column_stack([np.cos(th), np.sin(th), np.zeros(30)])
     with pytest.raises(DegenerateFitError, match="coplanar"):
         fit_sphere(circle)
-    # a noisy arc of a circle is not exactly coplanar, but the sphere is unpinned
+    # a noisy arc of a circle is not exactly coplanar, but still flat (0.4 % thick)
     arc = np.column_stack([np.cos(th / 5), np.sin(th / 5), np.zeros(30)])
-    with pytest.raises(DegenerateFitError, match="barely determine the sphere"):
+    with pytest.raises(DegenerateFitError, match="coplanar .* below min_thickness=0.05"):
         fit_sphere(arc + rng.normal(0, SIGMA, arc.shape))
+    # a 20° cap is thick enough, but 10 mm noise leaves the radius ±15 % (σ_r check)
+    th, ph = rng.uniform(0, 0.35, 60), rng.uniform(0, 2 * np.pi, 60)
+    u = np.column_stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    cap = C_TRUE + u * (R_TRUE + rng.normal(0, 0.01, (60, 1)))
+    with pytest.raises(DegenerateFitError, match="barely determine the sphere"):
+        fit_sphere(cap)
     with pytest.raises(DegenerateFitError, match="at least 4 points; got 3"):
         fit_sphere(np.eye(3))
 
@@ -315,8 +321,21 @@ def test_fit_cylinder_degenerate():
     rng = np.random.default_rng(0)
     th = np.linspace(0, 1.2, 100)
     arc = np.column_stack([0.75 * np.cos(th), 0.75 * np.sin(th), np.ones(100)])
-    with pytest.raises(DegenerateFitError, match="barely determine the cylinder.*fit_circle"):
+    with pytest.raises(DegenerateFitError, match="coplanar.*fit_circle"):
         fit_cylinder(arc + rng.normal(0, 0.003, arc.shape))
+    # a tracked handle arc: smooth, with a slow 3 mm drift out of its plane, is flat too
+    drifted = arc + np.outer(np.linspace(0, 0.003, 100), [0.3, -0.2, 1.0])
+    with pytest.raises(DegenerateFitError, match="coplanar"):
+        fit_cylinder(drifted, axis_hint=(0, 0, 1))
+    # a 46°, 0.3 m high patch is thick enough, but 10 mm noise leaves the radius ±13 %
+    a, b1, b2 = _basis(AXIS_TRUE)
+    th, h = rng.uniform(0, 0.8, 60), rng.uniform(-0.15, 0.15, 60)
+    radial = np.cos(th)[:, None] * b1 + np.sin(th)[:, None] * b2
+    patch = C_TRUE + np.outer(h, a) + (R_TRUE + rng.normal(0, 0.01, 60))[:, None] * radial
+    with pytest.raises(DegenerateFitError, match="barely determine the cylinder"):
+        fit_cylinder(patch)
+    with pytest.raises(GeoTrackError, match="min_thickness must be a fraction"):
+        fit_cylinder(patch, min_thickness=-1)
 
 
 # -- circles (the door) ---------------------------------------------------------------------
