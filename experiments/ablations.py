@@ -236,7 +236,8 @@ def _plot(agg: pd.DataFrame, param: str, scene: str, kind: str):
         m for m in ("mpjpe_mm", "joint_rmse_deg", "site_err_mm", "site_violation_mm") if m in agg
     ]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
-    categorical = agg[param].dtype == object or agg[param].dtype == bool
+    col = agg[param]
+    categorical = pd.api.types.is_bool_dtype(col) or not pd.api.types.is_numeric_dtype(col)
     labels = list(dict.fromkeys(agg[param]))
     units = {
         "mpjpe_mm": "MPJPE (mm)",
