@@ -248,3 +248,36 @@ def test_constrained_clip_keeps_the_site_on_its_locus(arm, arm_camera, arm_clip)
     assert np.all(np.isfinite(dist))
     # measured: 194 mm without the constraint, at most 4.7 mm with it (w = 1)
     assert dist.max() < 0.05 * free_dist
+
+
+# -- a scene clip (sim_scenes) --------------------------------------------------------
+@pytest.fixture(scope="module")
+def door_clip():
+    """Frames 30–45 of the door scene at 320x240, while the hand pulls the handle round."""
+    sim_scenes = pytest.importorskip("sim_scenes")
+    seq = sim_scenes.render("door", n_frames=46, width=320, height=240)
+    model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    return seq, model, seq.frames[30:], seq.qpos[30:]
+
+
+# Measured 2026-12-12 on this clip (grip error mean, mm; worst constraint violation, mm):
+# dis-medium 30.9 free / 17.1 constrained (1.40 mm); klt 20.3 / 6.6 (0.64 mm).
+# Bounds: 1.5x the constrained error, 2x the violation.
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "method, err_mm, violation_mm", [("dis-medium", 26.0, 2.8), ("klt", 10.0, 1.3)]
+)
+def test_door_clip_constraints_hold_the_hand(method, err_mm, violation_mm, door_clip):
+    seq, model, frames, qpos = door_clip
+    grip = np.stack([model.site_positions(q, ["grip_r"])[0] for q in qpos])
+
+    def grip_error_mm(result):
+        est = np.stack([model.site_positions(q, ["grip_r"])[0] for q in result.qpos])
+        return np.linalg.norm(est - grip, axis=1).mean() * 1000
+
+    free = BASELINES[method](frames, seq.camera, model, qpos[0])
+    held = BASELINES[method](frames, seq.camera, model, qpos[0], constraints=seq.constraints)
+    violation = max(d.constraint_distance_m for d in held.diagnostics) * 1000
+    assert held.status.name == "OK"
+    assert grip_error_mm(held) < min(err_mm, grip_error_mm(free))
+    assert violation < violation_mm
