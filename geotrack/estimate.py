@@ -38,6 +38,7 @@ from geotrack.errors import GeoTrackError
 from geotrack.fitting import (
     DegenerateFitError,
     SurfaceFit,
+    _robust,
     fit_circle,
     fit_cylinder,
     fit_plane,
@@ -155,6 +156,7 @@ def _fitter(family: str, direction, loss: str, f_scale: float) -> Callable[..., 
     d = None if direction is None else _unit(direction, "direction")
     if family == "sphere" and d is not None:
         raise GeoTrackError("direction has no meaning for family='sphere'; leave it None")
+    loss, f_scale = _robust(loss, f_scale)  # fail before the first tracking run
     robust = {"loss": loss, "f_scale": f_scale}
     if family == "plane":
         return lambda p: fit_plane(p, normal=d, **robust)

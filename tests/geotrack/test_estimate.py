@@ -270,6 +270,8 @@ def test_bad_arguments_are_named():
         _run(fake, body, site="foot", family="plane", key_poses=np.zeros((4, 7)))
     with pytest.raises(GeoTrackError, match="direction has no meaning for family='sphere'"):
         _run(fake, body, site="foot", family="sphere", direction=(0, 0, 1))
+    with pytest.raises(GeoTrackError, match="loss must be one of"):
+        _run(fake, body, site="foot", family="plane", initial=TRUE_PLANE, loss="l1")
     assert fake.calls == []  # everything was rejected before tracking
 
 
