@@ -60,6 +60,22 @@ def _root_index(model) -> int:
     return 0
 
 
+def moving_bodies(model) -> np.ndarray:
+    """Indices (into ``body_names``) of the bodies a tracked joint can move: those with a
+    tracked joint on themselves or an ancestor. The others are exact by construction
+    (held at q0) and only dilute MPJPE."""
+    m = model.model
+    carriers = {int(m.jnt_bodyid[m.joint(j).id]) for j in model.tracked_joints}
+    out = []
+    for b in range(1, m.nbody):
+        a = b
+        while a > 0 and a not in carriers:
+            a = int(m.body_parentid[a])
+        if a > 0:
+            out.append(b - 1)
+    return np.array(out, dtype=int)
+
+
 def _normals(loci, points: np.ndarray) -> np.ndarray:
     """Constraint normals (T, k, 3) of a site's loci at the TRUE site positions."""
     rows = []
@@ -84,6 +100,7 @@ class Truth:
     normals: dict  # site → (T, k, 3)
     joints: list  # joint_spec
     root: int
+    moving: np.ndarray  # body indices moved by tracked joints
     fps: float
     camera: object
 
@@ -101,6 +118,7 @@ def truth_of(seq, model) -> Truth:
         normals={s: _normals(loci[s], sites[s]) for s in groups},
         joints=joint_spec(model),
         root=_root_index(model),
+        moving=moving_bodies(model),
         fps=float(seq.fps),
         camera=seq.camera,
     )
@@ -118,6 +136,9 @@ def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataF
         "status": np.array(out.status, dtype=object) if len(out.status) == t else np.full(t, ""),
         "iterations": out.iterations if len(out.iterations) == t else np.full(t, -1),
         "mpjpe_mm": M.mpjpe_mm(est_bodies, truth.bodies),
+        "mpjpe_moving_mm": M.mpjpe_mm(est_bodies[:, truth.moving], truth.bodies[:, truth.moving])
+        if len(truth.moving)
+        else np.zeros(t),
         "mpjpe_pelvis_mm": M.pelvis_aligned_mpjpe_mm(est_bodies, truth.bodies, truth.root),
         "mpjpe_pa_mm": M.procrustes_mpjpe_mm(est_bodies, truth.bodies),
         "reproj_px": M.reprojection_error_px(est_bodies, truth.bodies, truth.camera),
@@ -177,6 +198,7 @@ def summary_row(
         "mpjpe_mm": float(table["mpjpe_mm"].mean()),
         "mpjpe_max_mm": float(table["mpjpe_mm"].max()),
         "mpjpe_final_mm": float(table["mpjpe_mm"].iloc[-1]),
+        "mpjpe_moving_mm": float(table["mpjpe_moving_mm"].mean()),
         "mpjpe_pelvis_mm": float(table["mpjpe_pelvis_mm"].mean()),
         "mpjpe_pa_mm": float(table["mpjpe_pa_mm"].mean()),
         "reproj_px": float(table["reproj_px"].mean()),

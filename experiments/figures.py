@@ -266,6 +266,7 @@ def plot_site_side_view(
         ax.plot(t, p[:, 2], color=colors.get(name), lw=1.1, label=name)
     ax.set_xlabel("frame")
     ax.set_ylabel("site height z (m)")
+    ax.ticklabel_format(axis="y", useOffset=False)
     ax.set_title(title or "constrained site, side view", fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=6)

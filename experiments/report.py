@@ -40,6 +40,7 @@ SUMMARY_COLUMNS = [
     "method",
     "joint_rmse_deg",
     "mpjpe_mm",
+    "mpjpe_moving_mm",
     "mpjpe_pa_mm",
     "reproj_px",
     "site_err_mm",

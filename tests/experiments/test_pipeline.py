@@ -144,3 +144,14 @@ def test_site_error_split_for_the_door_curve(sequence, oracles):
     total = np.hypot(f["site_grip_r_normal_mm"], f["site_grip_r_parallel_mm"])
     np.testing.assert_allclose(total, 10.0, rtol=1e-9)
     assert (f["site_grip_r_normal_mm"] > 0).all() and (f["site_grip_r_parallel_mm"] > 0).all()
+
+
+def test_moving_bodies_are_those_below_a_tracked_joint():
+    import geotrack
+    from experiments.evaluate import moving_bodies
+
+    model = geotrack.BodyModel.from_xml(body_xml(), tracked_joints=("elbow_r", "knee_l"))
+    names = [model.body_names[i] for i in moving_bodies(model)]
+    assert names == ["lower_arm_r", "hand_r", "shank_l", "foot_l"]
+    everything = geotrack.BodyModel.from_xml(body_xml())
+    assert len(moving_bodies(everything)) == len(everything.body_names)
