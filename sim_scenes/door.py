@@ -61,6 +61,7 @@ __all__ = [
     "grip_targets",
     "constraints",
     "grasp_pairs",
+    "stance",
     "solve",
     "build",
 ]
@@ -93,11 +94,13 @@ _KNOB_INSET = 0.08
 _KNOB_OUT = 0.06
 _KNOB_RADIUS = 0.03
 
-# Where the person stands (root xy, metres) and faces (yaw, degrees from +x): ahead of the
-# swing on the hinge side, found by a search over placements (reachable for 60-90 degrees
-# with the fewest degrees of lean).
-_STANCE_XY = (-0.25, -0.75)
-_STANCE_YAW_DEG = 60.0
+# Where the person stands: ahead of the swing on the hinge side, at _STANCE_RADIUS from the
+# hinge and _STANCE_AHEAD_DEG beyond the door's final angle (so the door never reaches the
+# body), facing _STANCE_TURN_DEG to the left of the knob's mid-arc position. Found by a
+# search over placements: reachable for 60-90 degrees with the least lean.
+_STANCE_RADIUS = 0.72
+_STANCE_AHEAD_DEG = 26.0
+_STANCE_TURN_DEG = 30.0
 _PELVIS_HEIGHT = 0.96  # body.xml: soles at z = 0 with every joint at 0
 
 # Constant posture of the joints that do not move (degrees).
@@ -110,9 +113,9 @@ _STILL_DEG = {
 }
 
 # Collision-aware key-posture fit (see _key_postures).
-_N_KEYS = 7
+_N_KEYS = 9
 _CLEARANCE = 0.012  # metres kept between body and door geoms (except the grasp)
-_W_REACH, _W_CLEAR, _W_SPINE, _W_ARM, _W_SMOOTH = 1e3, 900.0, 0.3, 0.1, 0.3
+_W_REACH, _W_CLEAR, _W_SPINE, _W_ARM, _W_SMOOTH = 1e4, 900.0, 0.3, 0.1, 0.3
 _ARM_REST_DEG = {"shoulder_flex_r": 40.0, "elbow_r": 40.0}
 
 _ENV_GEOMS = frozenset(
@@ -121,6 +124,7 @@ _ENV_GEOMS = frozenset(
         "wall_hinge_side",
         "wall_latch_side",
         "wall_lintel",
+        "wall_back",
         "door_panel",
         "handle_rose",
         "handle_neck",
@@ -128,6 +132,10 @@ _ENV_GEOMS = frozenset(
     }
 )
 _RIGHT_ARM_GEOMS = frozenset({"upper_arm_r", "lower_arm_r", "hand_r"})
+
+# IK residual accepted, metres: the solver polishes to ~1e-13 m, but near the wrist's limits
+# its last step can stop at a few 1e-9 m; the constraints are promised to 1e-6 m.
+_IK_TOL = 1e-7
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
 _TEXTURE_PX = 2.5  # image correlation length of the noise at 640x480 (FINDINGS: 1.5-3.5)
@@ -179,11 +187,11 @@ def scene_xml(p: DoorParams, *, noise_length: float | None = None) -> str:
     geoms = {g.get("name"): g for g in root.iter("geom")}
     w, half = _DOOR_WIDTH, _DOOR_WIDTH / 2
     geoms["door_panel"].set("pos", f"{_GAP + half:.6g} 0.02 1.01")
-    geoms["door_panel"].set("size", f"{half:.6g} 0.02 1.0")
+    geoms["door_panel"].set("size", f"{half:.6g} 1.0 0.02")
     opening = _GAP + w + 0.02  # doorway width: panel plus 1 cm gaps at both edges
     geoms["wall_latch_side"].set("pos", f"{opening + 1.3:.6g} 0.05 1.2")
     geoms["wall_lintel"].set("pos", f"{opening / 2 - 0.02:.6g} 0.05 2.22")
-    geoms["wall_lintel"].set("size", f"{opening / 2 + 0.03:.6g} 0.05 0.18")
+    geoms["wall_lintel"].set("size", f"{opening / 2 + 0.03:.6g} 0.18 0.05")
     kx, ky, kz = p.knob_local
     geoms["handle_rose"].set("pos", f"{kx:.17g} -0.005 {kz:.17g}")
     geoms["handle_neck"].set(
@@ -224,12 +232,21 @@ def grasp_pairs() -> frozenset:
 
 
 # -- key postures ---------------------------------------------------------------------------
-def _base_pose(model: mujoco.MjModel) -> np.ndarray:
+def stance(p: DoorParams) -> tuple[np.ndarray, float]:
+    """Root position (2,), metres, world xy, and heading (rad from +x) of the person."""
+    ahead = np.radians(p.open_deg + _STANCE_AHEAD_DEG)
+    xy = _STANCE_RADIUS * np.array([np.cos(ahead), -np.sin(ahead)])
+    mid = grip_targets(p, [np.radians(p.open_deg) / 2])[0, :2]
+    yaw = np.arctan2(*(mid - xy)[::-1]) + np.radians(_STANCE_TURN_DEG)
+    return xy, float(yaw)
+
+
+def _base_pose(model: mujoco.MjModel, p: DoorParams) -> np.ndarray:
     """The body's constant posture: root at the stance, still joints at _STILL_DEG."""
     data = mujoco.MjData(model)
-    yaw = np.radians(_STANCE_YAW_DEG)
+    xy, yaw = stance(p)
     data.joint("root").qpos[:] = [
-        *_STANCE_XY,
+        *xy,
         _PELVIS_HEIGHT,
         np.cos(yaw / 2),
         0.0,
@@ -313,7 +330,7 @@ class _Fit:
 
 
 def _key_postures(p: DoorParams, scene, body_model, q_base) -> tuple[np.ndarray, np.ndarray]:
-    """Opening progress keys (K,) in [0, 1] and smoothed spine + arm postures (K, 9), rad."""
+    """Opening progress keys (K,) in [0, 1] and spine + arm postures (K, 9), rad."""
     fit = _Fit(scene, body_model, q_base)
     progress = np.linspace(0.0, 1.0, _N_KEYS)
     angles = progress * np.radians(p.open_deg)
@@ -323,11 +340,7 @@ def _key_postures(p: DoorParams, scene, body_model, q_base) -> tuple[np.ndarray,
     for angle, target in zip(angles, targets, strict=True):
         x = fit.solve(angle, target, x)
         keys.append(x)
-    keys = np.array(keys)
-    # The torso follows a quadratic in the progress: lean in, then back, without wiggles.
-    coef = np.polynomial.polynomial.polyfit(progress, keys[:, :3], 2)
-    keys[:, :3] = np.polynomial.polynomial.polyval(progress, coef).T
-    return progress, keys
+    return progress, np.array(keys)
 
 
 # -- exact trajectory -----------------------------------------------------------------------
@@ -335,7 +348,7 @@ def solve(p: DoorParams, n: int, fps: float) -> tuple[mujoco.MjModel, np.ndarray
     """Body model, exact body qpos (n, nq) and hinge angles (n,) rad of the first n frames."""
     body_model = _render.compile_xml(body.body_xml(), "door body_xml")
     scene = _render.compile_xml(_merged_xml(p), "door scene")
-    q_base = _base_pose(body_model)
+    q_base = _base_pose(body_model, p)
     progress_keys, keys = _key_postures(p, scene, body_model, q_base)
     reference = CubicSpline(progress_keys, keys, axis=0, bc_type="clamped")
     angles = door_angles(p, np.arange(n) / fps)
@@ -346,13 +359,14 @@ def solve(p: DoorParams, n: int, fps: float) -> tuple[mujoco.MjModel, np.ndarray
     for i in range(n):
         q_ref = q_base.copy()
         q_ref[adr] = reference(angles[i] / np.radians(p.open_deg))
-        res = _ik.solve_ik(
-            body_model,
-            q_ref,
-            [SiteConstraint(GRIP_SITE, FixedPoint(targets[i]))],
-            joints=_ARM,
-            q_init=previous,
-        )
+        grip = [SiteConstraint(GRIP_SITE, FixedPoint(targets[i]))]
+        res = _ik.solve_ik(body_model, q_ref, grip, joints=_ARM, q_init=previous, tol=_IK_TOL)
+        if res.status is not _ik.IKStatus.CONVERGED:
+            # Between key postures the arm alone may fall short: let the torso give the
+            # least extra lean that reaches (nearest to the reference in all nine joints).
+            res = _ik.solve_ik(
+                body_model, q_ref, grip, joints=_SPINE + _ARM, q_init=previous, tol=_IK_TOL
+            )
         if res.status is not _ik.IKStatus.CONVERGED:
             raise GeoTrackError(
                 f"door IK failed at frame {i} (residual {res.max_residual:.3g} m); "
@@ -407,7 +421,7 @@ def _fit_camera(p: DoorParams, model, qpos, width: int, height: int) -> Camera:
     pts, rad = np.concatenate(pts), np.concatenate(rad)
     centre = pts.mean(axis=0)
     # Behind the person's right shoulder, looking at the hand between the body and the door.
-    b = np.radians(_STANCE_YAW_DEG + 180.0 + 45.0 + p.cam_azimuth_deg)
+    b = stance(p)[1] + np.radians(180.0 + 45.0 + p.cam_azimuth_deg)
     eye = centre + p.cam_distance * np.array([np.cos(b), np.sin(b), 0.0])
     eye[2] = p.cam_height
     target = centre

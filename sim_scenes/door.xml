@@ -28,14 +28,18 @@
   <worldbody>
     <light name="sun" directional="true" pos="0 -2 4" dir="0.3 0.5 -1" diffuse="0.4 0.4 0.4" specular="0 0 0" castshadow="false"/>
     <geom name="floor" type="plane" size="5 5 0.1" material="mat_floor"/>
-    <!-- Wall in the plane y = 0 (0.1 m thick, behind it y > 0), doorway x = 0 ... 0.84. -->
-    <geom name="wall_hinge_side" type="box" pos="-1.3 0.05 1.2" size="1.27 0.05 1.2" material="mat_wall"/>
-    <geom name="wall_latch_side" type="box" pos="2.17 0.05 1.2" size="1.3 0.05 1.2" material="mat_wall"/>
-    <geom name="wall_lintel" type="box" pos="0.42 0.05 2.22" size="0.45 0.05 0.18" material="mat_wall"/>
+    <!-- Wall in the plane y = 0 (0.1 m thick, behind it y > 0), doorway x = 0 ... 0.84.
+         Boxes are turned (zaxis 0 1 0, size = half width, half height, half thickness) so
+         their large faces lie in the local x-y plane, where a 2D texture maps without
+         streaks; the back wall gives the view through the doorway a texture too. -->
+    <geom name="wall_hinge_side" type="box" pos="-1.3 0.05 1.2" zaxis="0 1 0" size="1.27 1.2 0.05" material="mat_wall"/>
+    <geom name="wall_latch_side" type="box" pos="2.17 0.05 1.2" zaxis="0 1 0" size="1.3 1.2 0.05" material="mat_wall"/>
+    <geom name="wall_back" type="box" pos="0.4 2.5 1.5" zaxis="0 1 0" size="3 1.5 0.05" material="mat_wall"/>
+    <geom name="wall_lintel" type="box" pos="0.42 0.05 2.22" zaxis="0 1 0" size="0.45 0.18 0.05" material="mat_wall"/>
 
     <body name="door" pos="0 0 0">
       <joint name="door_hinge" type="hinge" axis="0 0 -1" range="-5 120"/>
-      <geom name="door_panel" type="box" pos="0.41 0.02 1.01" size="0.4 0.02 1.0" material="mat_door"/>
+      <geom name="door_panel" type="box" pos="0.41 0.02 1.01" zaxis="0 1 0" size="0.4 1.0 0.02" material="mat_door"/>
       <geom name="handle_rose" type="cylinder" pos="0.7 -0.005 1.02" zaxis="0 1 0" size="0.03 0.005" material="mat_handle"/>
       <geom name="handle_neck" type="capsule" fromto="0.7 -0.01 1.02 0.7 -0.04 1.02" size="0.012" material="mat_handle"/>
       <geom name="handle_knob" type="sphere" pos="0.7 -0.06 1.02" size="0.03" material="mat_handle"/>
