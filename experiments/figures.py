@@ -121,7 +121,9 @@ def plot_chronophotograph_3d(ax, pos_true, pos_est, bones, *, every=10, spread=N
     shift = np.zeros(3) if spread is None else np.asarray(spread, dtype=float)
     for k, i in enumerate(t):
         off = k * shift
-        _draw_sticks(ax, pos_true[i] + off, bones, TRUE_COLOR, lw, "truth" if k == 0 else None)
+        _draw_sticks(
+            ax, pos_true[i] + off, bones, TRUE_COLOR, 2.2 * lw, "truth" if k == 0 else None
+        )
         _draw_sticks(ax, pos_est[i] + off, bones, EST_COLOR, lw, "estimate" if k == 0 else None)
     allpts = np.concatenate(
         [

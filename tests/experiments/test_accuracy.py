@@ -44,3 +44,31 @@ def test_ski_constrained_absolute_bounds(ski):
     # the one-plane constraint leaves the drift parallel to the slope (paper, sec. 4.1):
     # nearly all the remaining site error is parallel to the plane
     assert cons["site_parallel_mm"] > 0.9 * cons["site_err_mm"]
+
+
+@pytest.fixture(scope="module")
+def door():
+    return run_scene("door", methods=["gradient", "constrained"], **CLIP)
+
+
+def test_door_constraints_beat_gradient_only(door):
+    grad, cons = door.row("gradient"), door.row("constrained")
+    # measured 2026-12-12 (door 91b637d): hand (grip_r) error 2.11 mm vs 0.194 mm → ratio 10.9
+    assert grad["site_err_mm"] / cons["site_err_mm"] > 4.0
+    # measured: distance of the hand to the true arc 1.81 mm vs 0.0116 mm → ratio 156
+    assert grad["site_violation_mm"] / cons["site_violation_mm"] > 20.0
+    # measured: joint-angle RMSE 1.03 deg vs 0.283 deg → ratio 3.6
+    assert grad["joint_rmse_deg"] / cons["joint_rmse_deg"] > 1.5
+    # measured: MPJPE of the moving bodies (spine, arms) 0.290 mm vs 0.263 mm: in 40 frames
+    # the door has only started to open and both track the arm's joint centres to < 1 mm,
+    # so here the constraint must not make them worse (no factor to expect yet)
+    assert cons["mpjpe_moving_mm"] < 1.2 * grad["mpjpe_moving_mm"]
+
+
+def test_door_constrained_absolute_bounds(door):
+    cons = door.row("constrained")
+    assert cons["site_err_mm"] < 0.3  # measured 0.194 mm (2026-12-12)
+    assert cons["site_violation_mm"] < 0.05  # measured 0.0116 mm
+    assert cons["joint_rmse_deg"] < 0.45  # measured 0.283 deg
+    assert cons["mpjpe_moving_mm"] < 0.4  # measured 0.263 mm
+    assert cons["lost_frame"] == -1
