@@ -17,7 +17,7 @@ import numpy as np
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 
-__all__ = ["gradient_vectors", "pixel_rows", "constraint_rows"]
+__all__ = ["gradient_vectors", "pixel_rows", "constraint_rows", "body_segments"]
 
 
 def gradient_vectors(camera: Camera, points_cam, ex, ey) -> np.ndarray:
@@ -46,15 +46,35 @@ def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
     -----
     With ``J = jacp_b − skew(p − xpos_b) jacr_b`` and ``g = Rᵀ G`` (world frame),
     ``gᵀ J = gᵀ jacp_b − (g × (p − xpos_b))ᵀ jacr_b``; evaluated per body, so the cost is
-    a few matrix products instead of an (N, 3, n_dofs) array.
+    a few matrix products instead of an (N, 3, n_dofs) array. Points sorted by body (as the
+    tracker keeps them) are processed in contiguous runs.
     """
     g = np.asarray(G, dtype=float) @ R
-    gxr = np.cross(g, np.asarray(points_world) - xpos[bodies])
+    bodies = np.asarray(bodies)
+    p = np.asarray(points_world)
     rows = np.empty((len(g), jacp.shape[2]))
-    for b in np.unique(bodies):
-        sel = bodies == b
-        rows[sel] = g[sel] @ jacp[b] - gxr[sel] @ jacr[b]
+    order = None if _is_sorted(bodies) else np.argsort(bodies, kind="stable")
+    if order is not None:
+        g, p, bodies = g[order], p[order], bodies[order]
+    for b, lo, hi in body_segments(bodies):
+        gb = g[lo:hi]
+        rows[lo:hi] = gb @ jacp[b] - np.cross(gb, p[lo:hi] - xpos[b]) @ jacr[b]
+    if order is not None:
+        rows[order] = rows.copy()
     return rows
+
+
+def _is_sorted(a: np.ndarray) -> bool:
+    return len(a) < 2 or bool(np.all(a[1:] >= a[:-1]))
+
+
+def body_segments(bodies: np.ndarray) -> list[tuple[int, int, int]]:
+    """``(body, start, stop)`` of each run of equal ids in sorted ``bodies`` (N,)."""
+    if len(bodies) == 0:
+        return []
+    starts = np.flatnonzero(np.r_[True, bodies[1:] != bodies[:-1]])
+    stops = np.r_[starts[1:], len(bodies)]
+    return [(int(bodies[a]), int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
 def constraint_rows(

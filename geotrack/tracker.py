@@ -83,7 +83,11 @@ class TrackerOptions:
     robust : bool
         Huber IRLS weights on the pixel rows.
     huber_k : float
-        Huber threshold in robust standard deviations (1.4826 · MAD).
+        Huber threshold in robust standard deviations (1.4826 · MAD). The textbook 1.345
+        down-weights the textured pixels that carry the motion (most model pixels are
+        nearly flat, so the MAD is small): on the ski clip it lost the skier within one
+        frame, while 4 kept the gradient-only MPJPE at 31 mm vs 40 mm without IRLS
+        (30 frames, 640x480).
     constant_velocity : bool
         Predict frame t from frames t − 1, t − 2 instead of holding the last pose.
     smoothing_sigma : float
@@ -91,7 +95,10 @@ class TrackerOptions:
     erosion_px : int
         Pixels eroded from each geom's mask near silhouettes before taking model pixels.
     point_stride : int
-        Take every ``point_stride``-th model pixel in rows and columns.
+        Take every ``point_stride``-th model pixel in rows and columns (at least).
+    max_points : int
+        The stride is raised until the first frame has at most this many model points
+        (FINDINGS: ~3,500 held a 5-DOF arm; cost grows linearly with points).
     damping : float
         Relative Tikhonov damping of eq. (9) (see ``geotrack.fusion``).
     step_tolerance : float
@@ -114,11 +121,12 @@ class TrackerOptions:
     refresh_min_fraction: float = 0.02
     brightness_gain_offset: bool = True
     robust: bool = True
-    huber_k: float = 1.345
+    huber_k: float = 4.0
     constant_velocity: bool = False
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     point_stride: int = 1
+    max_points: int = 6000
     damping: float = 1e-4
     step_tolerance: float = 1e-4
     max_step: float = 0.3
@@ -127,7 +135,7 @@ class TrackerOptions:
     depth_tolerance_m: float = 0.01
 
     def __post_init__(self):
-        positive_int = ("iterations", "pyramid_levels", "point_stride")
+        positive_int = ("iterations", "pyramid_levels", "point_stride", "max_points")
         for f in fields(self):
             v = getattr(self, f.name)
             if f.type == "bool" or isinstance(v, bool):
@@ -265,6 +273,7 @@ class _Engine:
         self.renderer = ModelRenderer(body, camera)
         self._stacks: dict[int, list[np.ndarray]] = {}
         self._render_cache = None  # (qpos, visible_points(...) result)
+        self.stride = options.point_stride
         # Brightness gain/offset per level and body, E ≈ gain · reference + offset, carried
         # from frame to frame (shading changes slowly with pose).
         self.gain = [np.ones(body.model.nbody) for _ in self.levels]
@@ -291,7 +300,7 @@ class _Engine:
     def render(self, qpos):
         if self._render_cache is None or not np.array_equal(self._render_cache[0], qpos):
             res = self.renderer.visible_points(
-                qpos, erosion_px=self.opt.erosion_px, stride=self.opt.point_stride
+                qpos, erosion_px=self.opt.erosion_px, stride=self.stride
             )
             self._render_cache = (np.array(qpos), res)
         return self._render_cache[1]
@@ -305,6 +314,14 @@ class _Engine:
             for st, cam in zip(self.stacks(t), self.levels, strict=True)
         ]
         return _Template(points, vals).sorted()
+
+    def choose_stride(self, qpos) -> None:
+        """Raise the stride until the model has at most ``max_points`` pixels at ``qpos``."""
+        n = len(self.render(qpos)[0]) * self.stride**2
+        stride = max(self.stride, int(np.ceil(np.sqrt(n / self.opt.max_points))))
+        if stride != self.stride:
+            self.stride = stride
+            self._render_cache = None
 
     def new_template(self, t: int, qpos) -> _Template:
         points = self.render(qpos)[0]
@@ -332,11 +349,11 @@ class _Engine:
         xpos, xmat = self.body.body_poses(qpos)
         uv = self.camera.project(template.points.subset(vis).world(xpos, xmat))
         covered = np.zeros(geom.shape, bool)
-        r = max(1, self.opt.point_stride)  # a template point covers its stride cell
+        r = self.stride  # a template point covers the pixels within one stride of it
         iu = np.rint(uv[:, 0]).astype(int)
         iv = np.rint(uv[:, 1]).astype(int)
-        for du in range(-r + 1, r):
-            for dv in range(-r + 1, r):
+        for du in range(-r, r + 1):
+            for dv in range(-r, r + 1):
                 cu = np.clip(iu + du, 0, geom.shape[1] - 1)
                 cv = np.clip(iv + dv, 0, geom.shape[0] - 1)
                 covered[cv, cu] = True
@@ -368,29 +385,32 @@ class _Engine:
         gains = []  # per level, coarse to fine: (gain, offset) at the level's last iterate
         for level in reversed(range(opt.pyramid_levels)):
             cam = self.levels[level]
+            tval = tpl.values[level]
+            bodies = tpl.points.body
             for _ in range(opt.iterations):
                 xpos, xmat, jacp, jacr = body.body_jacobians(q)
                 pw = tpl.points.world(xpos, xmat)
                 pc = self.camera.to_camera(pw)
                 uv = cam.project_camera(pc)
+                # points that leave the image keep their row, with weight 0 (arrays stay
+                # sorted by body, so rows are built per body in contiguous runs)
                 ok = inside(uv, cam.width, cam.height) & (pc[:, 2] > 0)
-                s = sample(stacks[level], uv[ok])
+                s = sample(stacks[level], np.where(ok[:, None], uv, 0.0))
                 e, ex, ey = s[:, 0], s[:, 1], s[:, 2]
-                bodies = tpl.points.body[ok]
-                A = pixel_rows(
-                    gradient_vectors(cam, pc[ok], ex, ey), R, bodies, pw[ok], xpos, jacp, jacr
-                )
-                ref = tpl.values[level][ok]
+                A = pixel_rows(gradient_vectors(cam, pc, ex, ey), R, bodies, pw, xpos, jacp, jacr)
+                ref = tval
                 if opt.brightness_gain_offset:  # the previous frame's photometric fit
                     ref = self.gain[level][bodies] * ref + self.offset[level][bodies]
-                r = ref - e  # −E_t (eq. 4)
-                rho = _huber_weights(r, opt.huber_k) if opt.robust else None
+                r = np.where(ok, ref - e, 0.0)  # −E_t (eq. 4)
+                rho = ok.astype(float)
+                if opt.robust:
+                    rho[ok] = _huber_weights(r[ok], opt.huber_k)
                 C, c, w = constraint_rows(body, q, self.constraints)
                 dq, _ = solve_stacked(A, r, rho, C, c, w, damping=opt.damping)
                 iterations += 1
                 if level == 0:
-                    residual = float(np.sqrt(np.mean(r**2))) if len(r) else np.nan
                     n_used = int(ok.sum())
+                    residual = float(np.sqrt(np.sum(r**2) / n_used)) if n_used else np.nan
                 if not np.all(np.isfinite(dq)):
                     return q_pred, iterations, residual, n_used, FrameStatus.NON_FINITE
                 big = np.max(np.abs(dq)) if len(dq) else 0.0
@@ -400,7 +420,7 @@ class _Engine:
                 if big < opt.step_tolerance:
                     break
             if opt.brightness_gain_offset and len(e):
-                gains.append(_fit_gain_offset(e, tpl.values[level][ok], bodies, rho, nbody))
+                gains.append(_fit_gain_offset(e, tval, bodies, rho, nbody))
         if np.max(np.abs(body.difference(q, q_pred)), initial=0.0) > opt.max_frame_motion:
             return q_pred, iterations, residual, n_used, FrameStatus.DIVERGED
         if len(gains) == opt.pyramid_levels:
@@ -503,6 +523,7 @@ def _track(engine: _Engine, q0: np.ndarray, callback) -> TrackResult:
     start = time.perf_counter()
     q = body.clip(q0)
     qs[0] = q
+    engine.choose_stride(q)
     template = engine.new_template(0, q)
     n_first = len(template.points)
     diags = [

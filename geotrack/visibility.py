@@ -46,7 +46,14 @@ class ModelPoints:
     def world(self, xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
         """World positions (N, 3), metres, given body poses ``xpos`` (nbody, 3), ``xmat``
         (nbody, 3, 3) from :meth:`BodyModel.body_poses`."""
-        return xpos[self.body] + np.einsum("nij,nj->ni", xmat[self.body], self.local)
+        b = self.body
+        if len(b) > 1 and np.all(b[1:] >= b[:-1]):  # sorted: one product per body
+            out = np.empty_like(self.local)
+            starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+            for lo, hi in zip(starts, np.r_[starts[1:], len(b)], strict=True):
+                out[lo:hi] = self.local[lo:hi] @ xmat[b[lo]].T + xpos[b[lo]]
+            return out
+        return xpos[b] + np.einsum("nij,nj->ni", xmat[b], self.local)
 
     def subset(self, index) -> ModelPoints:
         return ModelPoints(self.body[index], self.geom[index], self.local[index])

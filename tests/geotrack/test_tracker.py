@@ -174,8 +174,8 @@ def test_grey_and_float_frames_agree_with_uint8(arm, arm_camera, arm_clip):
 
 def test_each_component_switches_alone(arm, arm_camera, arm_clip):
     frames, truth = arm_clip
-    base = O()
-    ref = geotrack.track(frames[:6], arm_camera, arm, truth[0], options=base)
+    base = O(refresh_min_fraction=0.0)  # on this clip < 2 % new surface appears per frame
+    ref = geotrack.track(frames, arm_camera, arm, truth[0], options=base)
     for change in [
         dict(reference=False),
         dict(template_refresh=False),
@@ -185,10 +185,11 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         dict(pyramid_levels=1),
         dict(iterations=2),
         dict(point_stride=2),
+        dict(max_points=500),
         dict(smoothing_sigma=0.0),
         dict(erosion_px=2),
     ]:
         opt = O(**{**base.__dict__, **change})
-        res = geotrack.track(frames[:6], arm_camera, arm, truth[0], options=opt)
+        res = geotrack.track(frames, arm_camera, arm, truth[0], options=opt)
         assert np.all(np.isfinite(res.qpos)), change
         assert not np.array_equal(res.qpos, ref.qpos), change  # the switch is wired
