@@ -4,8 +4,10 @@ Given a reference pose ``q_ref`` (from a scene's key trajectories) and constrain
 ``site ∈ locus``, find the pose nearest to ``q_ref`` (in the tangent space of the joints that
 may move) with every constraint residual ``<= tol`` metres and every hinge in its range:
 
-    stage 1:  min_x  |w c(q(x))|² + |Δ(q_ref, q(x))|²       (soft, w = 1e3 per metre)
-    stage 2:  min_x  |c(q(x))|²   from the stage-1 solution   (polish to machine precision)
+    stage 1:  min_x |Δ(q_ref, q(x))|²  s.t.  c(q(x)) = 0,  lo <= x <= hi
+              (sequential quadratic programming: each step solves the KKT system of the
+              linearised problem; variables that would leave their range are held at it)
+    stage 2:  min_x |c(q(x))|²  from the stage-1 solution (trust-region polish)
 
 with ``q(x) = q_init ⊕ x`` (mj_integratePos), bounds from the joint limits, and analytic
 Jacobians from MuJoCo site Jacobians (``mj_jacSite``). Residuals per constraint type:
@@ -36,7 +38,8 @@ __all__ = ["IKStatus", "IKResult", "Flat", "solve_ik"]
 
 log = logging.getLogger(__name__)
 
-_SOFT_WEIGHT = 1e3  # per metre of constraint residual against 1 per rad/m of pose change
+_SQP_ITERATIONS = 50
+_SQP_STEP_TOL = 1e-10  # rad or m
 
 
 class IKStatus(enum.Enum):
@@ -161,6 +164,35 @@ def _locus_gradients(locus, p):
     return [locus.tangent_plane(p)[0][0]]
 
 
+def _sqp(prob: _Problem, x: np.ndarray) -> tuple[np.ndarray, int]:
+    """Stage 1: equality-constrained least squares with an active set for the bounds."""
+    lo, hi = prob.bounds
+    n = len(x)
+    for it in range(1, _SQP_ITERATIONS + 1):
+        r, c, J = prob.regulariser(x), prob.constraint(x), prob.constraint_jac(x)
+        fixed = np.zeros(n, dtype=bool)
+        target = np.zeros(n)
+        for _ in range(n):
+            free = ~fixed
+            dx = target.copy()
+            # min |r + dx|² s.t. c + J dx = 0 over the free variables (KKT system)
+            Jf = J[:, free]
+            k = len(c)
+            kkt = np.block([[np.eye(free.sum()), Jf.T], [Jf, np.zeros((k, k))]])
+            rhs = np.concatenate([-r[free], -c - J[:, fixed] @ target[fixed]])
+            dx[free] = np.linalg.lstsq(kkt, rhs, rcond=None)[0][: free.sum()]
+            new = x + dx
+            out = free & ((new < lo) | (new > hi))
+            if not out.any():
+                break
+            fixed |= out
+            target[out] = np.clip(new[out], lo[out], hi[out]) - x[out]
+        x = np.clip(x + dx, lo, hi)
+        if np.max(np.abs(dx), initial=0.0) < _SQP_STEP_TOL:
+            return x, it
+    return x, _SQP_ITERATIONS
+
+
 def solve_ik(
     model: mujoco.MjModel,
     q_ref: np.ndarray,
@@ -186,14 +218,29 @@ def solve_ik(
     flats : sequence of Flat
         Site axes to keep parallel to planes.
     q_init : ndarray of shape (nq,), optional
-        Starting pose (e.g. the previous frame's solution); defaults to ``q_ref``.
+        Starting values of ``joints`` (e.g. the previous frame's solution); default ``q_ref``.
     tol : float
         Largest acceptable residual, metres.
     """
     q_ref = np.asarray(q_ref, dtype=float)
     if q_ref.shape != (model.nq,):
         raise GeoTrackError(f"q_ref must have shape ({model.nq},); got {q_ref.shape}")
-    q_init = q_ref.copy() if q_init is None else np.asarray(q_init, dtype=float).copy()
+    known = [model.joint(i).name for i in range(model.njnt)]
+    unknown = [j for j in joints if j not in known]
+    if unknown:
+        raise GeoTrackError(f"IK joints {unknown} are not in the model; known: {known}")
+    start = q_ref.copy()
+    if q_init is not None:
+        q_init = np.asarray(q_init, dtype=float)
+        if q_init.shape != (model.nq,):
+            raise GeoTrackError(f"q_init must have shape ({model.nq},); got {q_init.shape}")
+        for name in joints:
+            a = model.joint(name).qposadr[0]
+            width = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}.get(
+                mujoco.mjtJoint(model.joint(name).type[0]), 1
+            )
+            start[a : a + width] = q_init[a : a + width]
+    q_init = start
     for c in constraints:
         if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, c.site) < 0:
             raise GeoTrackError(f"IK constraint site {c.site!r} is not in the model")
@@ -207,23 +254,11 @@ def solve_ik(
             q_init[a] = np.clip(q_init[a], *model.jnt_range[j])
     prob = _Problem(model, q_init, q_ref, list(constraints), list(flats), list(joints))
     x0 = np.zeros(len(prob.dofs))
-    eye = np.eye(len(x0))
 
-    soft = least_squares(
-        lambda x: np.concatenate([_SOFT_WEIGHT * prob.constraint(x), prob.regulariser(x)]),
-        x0,
-        jac=lambda x: np.vstack([_SOFT_WEIGHT * prob.constraint_jac(x), eye]),
-        bounds=prob.bounds,
-        method="trf",
-        x_scale=1.0,
-        xtol=1e-12,
-        ftol=1e-12,
-        gtol=1e-12,
-        max_nfev=200,
-    )
+    x, sqp_iters = _sqp(prob, x0)
     hard = least_squares(
         prob.constraint,
-        soft.x,
+        x,
         jac=prob.constraint_jac,
         bounds=prob.bounds,
         method="trf",
@@ -236,4 +271,4 @@ def solve_ik(
     status = IKStatus.CONVERGED if worst <= tol else IKStatus.NOT_CONVERGED
     if status is IKStatus.NOT_CONVERGED:
         log.warning("IK did not converge: largest residual %.3g > tol %.3g", worst, tol)
-    return IKResult(prob.qpos(hard.x), worst, status, soft.nfev + hard.nfev)
+    return IKResult(prob.qpos(hard.x), worst, status, sqp_iters + hard.nfev)

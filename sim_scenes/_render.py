@@ -240,7 +240,8 @@ class SceneRenderer:
         r.enable_segmentation_rendering()
         ids = r.render()
         r.disable_segmentation_rendering()
-        is_geom = ids[..., 1] == mujoco.mjtObj.mjOBJ_GEOM
+        # int(): comparing an array with the pybind enum itself runs per element in Python
+        is_geom = ids[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
         seg = np.where(is_geom, self._geom_label[np.where(is_geom, ids[..., 0], -1)], -1)
         depth[ids[..., 0] < 0] = np.inf
         return rgb, depth, seg.astype(np.int32)

@@ -117,6 +117,12 @@ _N_KEYS = 9
 _CLEARANCE = 0.012  # metres kept between body and door geoms (except the grasp)
 _W_REACH, _W_CLEAR, _W_SPINE, _W_ARM, _W_SMOOTH = 1e4, 900.0, 0.3, 0.1, 0.3
 _ARM_REST_DEG = {"shoulder_flex_r": 40.0, "elbow_r": 40.0}
+_TRUNK = ("pelvis", "abdomen", "chest", "neck", "head", "thigh_l", "thigh_r")
+_ARM_BODY_PAIRS = {
+    "upper_arm_r": ("pelvis", "neck", "head", "thigh_l", "thigh_r"),  # torso is its parent
+    "lower_arm_r": _TRUNK,
+    "hand_r": _TRUNK,
+}
 
 _ENV_GEOMS = frozenset(
     {
@@ -283,6 +289,12 @@ class _Fit:
             if scene.body(scene.geom_bodyid[g]).name in names
             for h in sorted(door)
             if frozenset({scene.geom(g).name, scene.geom(h).name}) not in grasp
+        ]
+        # The moving arm must stay clear of the rest of the body too.
+        self.pairs += [
+            (scene.geom(a).id, scene.geom(b).id)
+            for a, others in _ARM_BODY_PAIRS.items()
+            for b in others
         ]
         self.x_rest = np.zeros(len(joints))
         for name, deg in _ARM_REST_DEG.items():
