@@ -218,7 +218,7 @@ def _rounds(
             axes[1].plot(g["round"], g[c], marker="o", label=f"{method}: {c}")
     axes[0].set_ylabel("trajectory-to-surface distance (mm)")
     axes[1].set_ylabel("surface error vs truth (deg or mm)")
-    if (table[err_cols] > 0).any().any():
+    if _spans_decades(table[err_cols].to_numpy().ravel()):
         axes[1].set_yscale("log")
     for ax in axes:
         ax.set_xlabel("round")
@@ -229,6 +229,13 @@ def _rounds(
     save_figure(fig, out / f"rounds_{scene}.png")
     plt.close(fig)
     return path
+
+
+def _spans_decades(values) -> bool:
+    """Log axis only for positive values that differ by more than 2x."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v) & (v > 0)]
+    return v.size > 1 and v.max() > 2 * v.min()
 
 
 def _plot(agg: pd.DataFrame, param: str, scene: str, kind: str):
@@ -261,7 +268,7 @@ def _plot(agg: pd.DataFrame, param: str, scene: str, kind: str):
             )
         if categorical:
             ax.set_xticks(range(len(labels)), [str(v) for v in labels], rotation=20, fontsize=7)
-        if (agg[metric] > 0).any():
+        if _spans_decades(agg[metric]):
             ax.set_yscale("log")
     fig.suptitle(f"{scene}: {kind} ablation (median, band = min–max over seeds)", fontsize=9)
     fig.tight_layout()

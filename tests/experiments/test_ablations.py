@@ -53,3 +53,37 @@ def test_component_switch_with_a_missing_field_is_a_clear_error():
 
     with pytest.raises(geotrack.GeoTrackError, match="no field"):
         ablations.component_overrides(Other())
+
+
+@pytest.mark.parametrize("kind", ["weights", "noise", "shading"])
+def test_ablation_writes_csv_and_figure(kind, sequence, oracles, tmp_path, monkeypatch):
+    monkeypatch.setattr(ablations, "_render", lambda scene, seed, **kw: sequence)
+    path = ablations.run_ablation(kind, "synthetic", out=tmp_path, methods=oracles, progress=False)
+    agg = pd.read_csv(path)
+    param = {"weights": "weight", "noise": "noise_sigma", "shading": "shading"}[kind]
+    n_values = {
+        "weights": len(ablations.WEIGHTS),
+        "noise": len(ablations.NOISE_SIGMAS),
+        "shading": 2,
+    }[kind]
+    assert len(agg) == n_values * len(oracles)
+    assert {param, "method", "mpjpe_mm", "mpjpe_mm_min", "mpjpe_mm_max", "n_seeds"} <= set(agg)
+    # the oracles ignore the setting: exact is 0 mm, shifted 10 mm, at every value
+    exact = agg[agg["method"] == "oracle-truth"]["mpjpe_mm"]
+    shifted = agg[agg["method"] == "oracle-shift"]["mpjpe_mm"]
+    np.testing.assert_allclose(exact, 0.0, atol=1e-9)
+    np.testing.assert_allclose(shifted, 10.0)
+    if kind == "noise":  # noisy settings ran three seeds, the noise-free one a single seed
+        assert sorted(set(agg["n_seeds"])) == [1, 3]
+    assert (tmp_path / f"{kind}_synthetic.png").stat().st_size > 1000
+    assert (tmp_path / f"{kind}_synthetic_runs.csv").is_file()
+
+
+def test_subsample_strides_frames_truth_and_fps(sequence):
+    from experiments.runner import subsample
+
+    sub = subsample(sequence, 2)
+    assert len(sub.frames) == 3 and sub.fps == sequence.fps / 2
+    np.testing.assert_array_equal(sub.qpos, sequence.qpos[::2])
+    assert sub.config["stride"] == 2
+    assert subsample(sequence, 1) is sequence
