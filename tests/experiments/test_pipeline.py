@@ -86,3 +86,38 @@ def test_moving_bodies_are_those_below_a_tracked_joint():
     assert names == ["lower_arm_r", "hand_r", "shank_l", "foot_l"]
     everything = geotrack.BodyModel.from_xml(body_xml())
     assert len(moving_bodies(everything)) == len(everything.body_names)
+
+
+def test_methods_see_only_frames_camera_model_first_pose_and_constraints(sequence):
+    import dataclasses
+
+    from experiments import methods as registry
+
+    seen = {}
+
+    def spy(ctx):
+        seen["ctx"] = ctx
+        return registry.MethodOutput(
+            np.tile(ctx.q0, (len(ctx.frames), 1)), np.zeros(T), ("",) * T, np.zeros(T, int)
+        )
+
+    registry.register(registry.Method("spy", "test only", spy))
+    try:
+        run_scene(sequence, methods=["spy"], progress=False)
+    finally:
+        del registry.METHODS["spy"]
+    ctx = seen["ctx"]
+    fields = {f.name for f in dataclasses.fields(ctx)}
+    assert fields == {
+        "frames",
+        "camera",
+        "model",
+        "q0",
+        "constraints",
+        "callback",
+        "weight_scale",
+        "options_overrides",
+    }
+    np.testing.assert_array_equal(ctx.q0, sequence.qpos[0])
+    assert ctx.frames.shape == sequence.frames.shape
+    assert ctx.constraints == sequence.constraints
