@@ -4,16 +4,19 @@ The flow ``F`` of a frame pair is the (H, W, 2) float32 field with ``F[v, u] = (
 the pixel (u, v) of the first frame is seen at ``(u + du, v + dv)`` in the second, in pixel
 index coordinates (see :mod:`geotrack.camera`).
 
-Settings (what a user would pick, tuned once on the project's textured scenes):
+Settings (what a user would pick, checked on the project's textured scenes):
 
 - ``dis-ultrafast`` / ``dis-fast`` / ``dis-medium``: OpenCV's DIS presets unchanged
   (``cv2.DISOPTICAL_FLOW_PRESET_*``: 8 px patches, stride 4/4/3, finest pyramid scale
   2/2/1, 12/16/25 gradient-descent iterations, 0/5/5 variational refinement iterations).
   The presets are what a user reaches for; changing them would make the names lie.
 - ``farneback``: ``pyr_scale=0.5, levels=4, winsize=11, iterations=4, poly_n=5,
-  poly_sigma=1.1`` — four levels for 10+ px/frame motion at 640x480, an 11 px window because
-  the scenes' texture has a 2–4 px correlation length (OpenCV's sample uses 15 px windows,
-  which blur the flow across the silhouette of thin limbs).
+  poly_sigma=1.1`` — four levels for 10+ px/frame motion at 640x480 (3 or 5 changed
+  nothing on the door clip). The window is a compromise measured on 640x480 clips
+  (2026-12-12): the door's thin forearm prefers small windows (frames 30–60, grip error
+  2.4 / 2.4 / 2.5 mm at 11 / 9 / 7 px; on an earlier render 12.9 mm at 7 px, 32.5 at 15),
+  the skier larger ones (frames 0–40, MPJPE 16.6 mm at 15 px, 18.3 at 11, 21.5 at 7);
+  OpenCV's sample uses 15.
 """
 
 from __future__ import annotations

@@ -1,17 +1,18 @@
 """Sparse KLT features: Shi–Tomasi corners inside the model mask, pyramidal Lucas–Kanade.
 
-Settings (tuned once on the project's textured scenes, 2–4 px texture correlation length,
-up to ~10 px/frame at 640x480):
+Settings (chosen on 640x480 clips of the project's scenes, 2026-12-12; each comparison in one
+process on one render, because the scenes changed during the day; door = frames 30–60,
+grip error; ski = frames 0–40 with constraints, MPJPE):
 
 - detection: ``cv2.goodFeaturesToTrack`` with ``quality_level=0.01``, ``block_size=5``
-  (the texture is fine: a 3x3 block finds noise, 7x7 averages corners away) and
-  ``min_distance`` of 1 % of the image diagonal (8 px at 640x480) so the features spread
-  over every part, also the small hand;
-- tracking: ``cv2.calcOpticalFlowPyrLK`` with a 15x15 window, 4 pyramid levels (the maximum
-  motion the pyramid covers is ~15 · 2⁴ px, far beyond the scenes' speeds) and 30 iterations
-  or 0.01 px;
-- a forward–backward check (track t → t+1 → t) drops features that do not come back to
-  within ``fb_threshold_px`` (0.5 px) — the standard test against drifting/occluded features.
+  (door, 11 px window: 4.7 mm vs 8.4 with 3) and ``min_distance`` of 1 % of the image
+  diagonal (8 px at 640x480) so the corners spread over every part, also the small hand;
+- tracking: ``cv2.calcOpticalFlowPyrLK`` with an 11x11 window, 4 pyramid levels and 30
+  iterations or 0.01 px. Door: 4.7 mm (11 px), 5.4 (9), 8.7 (7); on an earlier door render
+  12.6 (11), 35 (15), 44 (21); ski: 9.3 mm (11) vs 15.8 (15). OpenCV's customary 15–21 px
+  windows straddle the thin forearm and the background;
+- a forward–backward check (track t → t+1 → t) drops corners that do not come back to
+  within ``fb_threshold_px`` (0.5 px; 1.0 px made no difference on the door clip).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ class KLTOptions:
     quality_level: float = 0.01
     min_distance: float | None = None
     block_size: int = 5
-    window: int = 15
+    window: int = 11
     levels: int = 4
     fb_threshold_px: float = 0.5
 
