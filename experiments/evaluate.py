@@ -227,6 +227,7 @@ def summary_row(
             if len(table) > 1
             else np.nan,
             "description": description,
+            "note": getattr(out, "note", ""),
         }
     )
     row.update({f"rmse_{k}": v for k, v in per_joint.items()})

@@ -104,6 +104,8 @@ class MethodOutput:
     surfaces : tuple of dict
         For surface-estimating methods: one dict per (site, round) with keys ``site``,
         ``round``, ``distance_m`` and ``surface`` (a geotrack locus); else empty.
+    note : str
+        A method's own summary (the surface estimation's stop status and message).
     """
 
     qpos: np.ndarray
@@ -111,6 +113,7 @@ class MethodOutput:
     status: tuple
     iterations: np.ndarray
     surfaces: tuple = ()
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -259,6 +262,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
         groups.setdefault(key, []).append((site, cons))
     options = ctx.options(geotrack.TrackerOptions())
     rounds: list[dict] = []
+    notes: list[str] = []
     known: tuple = ()
     result = None
     t0 = time.perf_counter()
@@ -295,7 +299,8 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
         if est.surface is not None:
             known = known + tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
         result = est.track
-    out = _from_track(result, rounds)
+        notes.append(f"{'+'.join(sites)}: {est.status.name} ({est.message})")
+    out = dataclasses.replace(_from_track(result, rounds), note="; ".join(notes))
     total = time.perf_counter() - t0
     return dataclasses.replace(out, seconds=np.full(len(out.qpos), total / len(out.qpos)))
 

@@ -89,7 +89,10 @@ def write_tables(out: Path, scene: str, results: Mapping, config: dict) -> pd.Da
         table = pd.concat(surfaces, ignore_index=True)
         write_csv(out / "surfaces.csv", table, float_format="%.6g")
         md += ["\n## Estimated surfaces per round (section 3)\n", markdown_table(table)]
-    md += ["\n## Methods\n"] + [f"- `{r.name}`: {r.description}" for r in results.values()]
+    md += ["\n## Methods\n"] + [
+        f"- `{r.name}`: {r.description}" + (f" — {r.output.note}" if r.output.note else "")
+        for r in results.values()
+    ]
     write_text(out / "summary.md", "\n".join(md) + "\n")
     return summary
 
