@@ -219,8 +219,9 @@ def _palm_error_mm(arm, qpos_est, qpos_true):
 
 
 # Mean palm error on conftest's 20-frame 160x120 arm clip, measured 2026-12-12 (BASELINES
-run on arm_clip, after the conftest arm's last change): dis-medium 31.3 mm, klt 38.5 mm (11 px
-LK window; the hand is ~10 px wide at this size, so both drift on the wrist). Bounds: 1.5x.
+# run on arm_clip, after the conftest arm's last change): dis-medium 31.3 mm, klt 38.5 mm
+# (11 px LK window; the hand is ~10 px wide at this size, so both drift on the wrist).
+# Bounds: 1.5x.
 @pytest.mark.parametrize("method, bound_mm", [("dis-medium", 47.0), ("klt", 58.0)])
 def test_short_clip_is_tracked(method, bound_mm, arm, arm_camera, arm_clip):
     frames, qpos = arm_clip
