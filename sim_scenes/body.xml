@@ -18,15 +18,15 @@
   <compiler angle="degree" autolimits="true"/>
 
   <asset>
-    <texture name="tex_pelvis" type="2d" builtin="flat" width="64" height="64" rgb1="0.15 0.25 0.75" mark="random" random="0.5" markrgb="0.85 0.9 1.0"/>
-    <texture name="tex_torso" type="2d" builtin="flat" width="66" height="66" rgb1="0.8 0.15 0.1" mark="random" random="0.5" markrgb="1.0 0.85 0.4"/>
-    <texture name="tex_head" type="2d" builtin="flat" width="62" height="62" rgb1="0.85 0.65 0.5" mark="random" random="0.5" markrgb="0.3 0.15 0.1"/>
-    <texture name="tex_upper_arm" type="2d" builtin="flat" width="60" height="60" rgb1="0.1 0.55 0.2" mark="random" random="0.5" markrgb="0.85 1.0 0.6"/>
-    <texture name="tex_lower_arm" type="2d" builtin="flat" width="68" height="68" rgb1="0.6 0.1 0.6" mark="random" random="0.5" markrgb="1.0 0.75 0.95"/>
-    <texture name="tex_hand" type="2d" builtin="flat" width="58" height="58" rgb1="0.95 0.8 0.1" mark="random" random="0.5" markrgb="0.25 0.15 0.0"/>
-    <texture name="tex_thigh" type="2d" builtin="flat" width="70" height="70" rgb1="0.1 0.3 0.35" mark="random" random="0.5" markrgb="0.6 1.0 0.95"/>
-    <texture name="tex_shank" type="2d" builtin="flat" width="56" height="56" rgb1="0.9 0.45 0.05" mark="random" random="0.5" markrgb="0.2 0.05 0.3"/>
-    <texture name="tex_foot" type="2d" builtin="flat" width="72" height="72" rgb1="0.15 0.15 0.15" mark="random" random="0.5" markrgb="0.9 0.9 0.9"/>
+    <texture name="tex_pelvis" type="2d" builtin="flat" width="64" height="64" rgb1="0.05 0.1 0.45" mark="random" random="0.5" markrgb="0.75 0.85 1.0"/>
+    <texture name="tex_torso" type="2d" builtin="flat" width="66" height="66" rgb1="0.55 0.05 0.02" mark="random" random="0.5" markrgb="1.0 0.9 0.45"/>
+    <texture name="tex_head" type="2d" builtin="flat" width="62" height="62" rgb1="0.35 0.2 0.1" mark="random" random="0.5" markrgb="1.0 0.85 0.7"/>
+    <texture name="tex_upper_arm" type="2d" builtin="flat" width="60" height="60" rgb1="0.02 0.3 0.08" mark="random" random="0.5" markrgb="0.8 1.0 0.55"/>
+    <texture name="tex_lower_arm" type="2d" builtin="flat" width="68" height="68" rgb1="0.35 0.02 0.4" mark="random" random="0.5" markrgb="1.0 0.75 1.0"/>
+    <texture name="tex_hand" type="2d" builtin="flat" width="58" height="58" rgb1="0.3 0.2 0.0" mark="random" random="0.5" markrgb="1.0 0.95 0.3"/>
+    <texture name="tex_thigh" type="2d" builtin="flat" width="70" height="70" rgb1="0.02 0.2 0.25" mark="random" random="0.5" markrgb="0.6 1.0 0.95"/>
+    <texture name="tex_shank" type="2d" builtin="flat" width="56" height="56" rgb1="0.25 0.05 0.35" mark="random" random="0.5" markrgb="1.0 0.7 0.2"/>
+    <texture name="tex_foot" type="2d" builtin="flat" width="72" height="72" rgb1="0.08 0.08 0.08" mark="random" random="0.5" markrgb="0.95 0.95 0.95"/>
     <material name="mat_pelvis" texture="tex_pelvis" texuniform="true" texrepeat="3 3" specular="0" shininess="0"/>
     <material name="mat_torso" texture="tex_torso" texuniform="true" texrepeat="3 3" specular="0" shininess="0"/>
     <material name="mat_head" texture="tex_head" texuniform="true" texrepeat="3 3" specular="0" shininess="0"/>

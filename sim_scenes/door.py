@@ -113,10 +113,15 @@ _STILL_DEG = {
 }
 
 # Collision-aware key-posture fit (see _key_postures).
-_N_KEYS = 9
+_N_KEYS = 13
 _CLEARANCE = 0.012  # metres kept between body and door geoms (except the grasp)
 _W_REACH, _W_CLEAR, _W_SPINE, _W_ARM, _W_SMOOTH = 1e4, 900.0, 0.3, 0.1, 0.3
 _ARM_REST_DEG = {"shoulder_flex_r": 40.0, "elbow_r": 40.0}
+_SPINE_DEG = {"spine_flex": (-25.0, 55.0), "spine_lat": (-15.0, 15.0), "spine_rot": (-15.0, 40.0)}
+# Largest change of a tracked joint between frames (degrees): key postures that jump
+# between local solutions show up here, and the attempt is rejected.
+_MAX_STEP_DEG = 5.0
+_MAX_ATTEMPTS = 8
 _TRUNK = ("pelvis", "abdomen", "chest", "neck", "head", "thigh_l", "thigh_r")
 _ARM_BODY_PAIRS = {
     "upper_arm_r": ("pelvis", "neck", "head", "thigh_l", "thigh_r"),  # torso is its parent
@@ -171,9 +176,13 @@ class DoorParams:
         return float(np.hypot(*self.knob_local[:2]))
 
 
-def params(seed: int) -> DoorParams:
-    """The seeded variation: opening angle, timing, handle height, camera placement."""
-    rng = np.random.default_rng([int(seed), 0xD00])
+def params(seed: int, attempt: int = 0) -> DoorParams:
+    """The seeded variation: opening angle, timing, handle height, camera placement.
+
+    ``attempt`` > 0 draws a fresh set for the same seed; :func:`build` uses the first
+    attempt whose motion passes every check (reach, contacts, smoothness).
+    """
+    rng = np.random.default_rng([int(seed), 0xD00, int(attempt)])
     return DoorParams(
         open_deg=float(rng.uniform(60.0, 90.0)),
         t_open=float(rng.uniform(0.25, 0.6)),
@@ -274,8 +283,11 @@ class _Fit:
         self.joint_map.apply(q_base, self.q_scene)
         joints = _SPINE + _ARM
         self.adr = np.array([scene.joint(j).qposadr[0] for j in joints])
-        self.lo = np.array([scene.joint(j).range[0] for j in joints])
-        self.hi = np.array([scene.joint(j).range[1] for j in joints])
+        lo = np.array([scene.joint(j).range[0] for j in joints])
+        hi = np.array([scene.joint(j).range[1] for j in joints])
+        # The torso may lean and turn only moderately (the joint ranges allow far more).
+        self.lo = np.maximum(lo, np.radians([_SPINE_DEG[j][0] for j in _SPINE] + [-360] * 6))
+        self.hi = np.minimum(hi, np.radians([_SPINE_DEG[j][1] for j in _SPINE] + [360] * 6))
         self.hinge = scene.joint(HINGE_JOINT).qposadr[0]
         self.site = scene.site(GRIP_SITE).id
         door = {
@@ -420,6 +432,17 @@ def _check_penetration(p: DoorParams, body_model, qpos, angles) -> None:
             raise GeoTrackError(f"door scene: geoms interpenetrate at frame {i}: {bad[:3]}")
 
 
+def _check_smooth(model, qpos) -> None:
+    adr = [model.joint(j).qposadr[0] for j in TRACKED_JOINTS]
+    step = np.degrees(np.abs(np.diff(qpos[:, adr], axis=0)))
+    if step.size and step.max() > _MAX_STEP_DEG:
+        t, j = np.unravel_index(np.argmax(step), step.shape)
+        raise GeoTrackError(
+            f"door motion jumps: {TRACKED_JOINTS[j]} moves {step[t, j]:.1f} deg between "
+            f"frames {t} and {t + 1} (limit {_MAX_STEP_DEG} deg)"
+        )
+
+
 # -- camera ---------------------------------------------------------------------------------
 def _fit_camera(p: DoorParams, model, qpos, width: int, height: int) -> Camera:
     """A static camera in front of the person, on the door's open side, framing the body."""
@@ -458,10 +481,22 @@ def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> M
             f"the door scene has at most {MAX_FRAMES} frames (the opening is planned for "
             f"{MAX_FRAMES / fps:.0f} s); got n_frames={n_frames}"
         )
-    p = params(seed)
     plan = max(n_frames, _PLAN_FRAMES)
-    model, qpos, angles = solve(p, plan, fps)
-    _check_penetration(p, model, qpos, angles)
+    failures = []
+    for attempt in range(_MAX_ATTEMPTS):
+        p = params(seed, attempt)
+        try:
+            model, qpos, angles = solve(p, plan, fps)
+            _check_penetration(p, model, qpos, angles)
+            _check_smooth(model, qpos)
+            break
+        except GeoTrackError as err:
+            failures.append(f"attempt {attempt}: {err}")
+    else:
+        raise GeoTrackError(
+            f"door scene: no valid motion for seed {seed} in {_MAX_ATTEMPTS} attempts "
+            f"({'; '.join(failures)}); try another seed"
+        )
     camera = _fit_camera(p, model, qpos, width, height)
     # Texture scale for the camera at the default resolution, so the scene is the same
     # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
@@ -477,6 +512,7 @@ def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> M
         tracked_joints=TRACKED_JOINTS,
         params={
             "door": asdict(p),
+            "attempt": attempt,
             "hinge_point": list(HINGE_POINT),
             "radius_m": p.radius,
             "door_width_m": _DOOR_WIDTH,

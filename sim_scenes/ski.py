@@ -84,7 +84,7 @@ _ANKLE = 0.85
 _G = 9.81
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
-_TEXTURE_PX = 2.5  # image correlation length of the body noise at 640x480 (FINDINGS: 1.5-3.5)
+_TEXTURE_PX = 3.0  # image correlation length of the body noise at 640x480 (FINDINGS: 1.5-3.5)
 _REFERENCE_HEIGHT = 480
 
 
@@ -146,10 +146,10 @@ def body_xml(*, noise_length: float | None = None) -> str:
         builtin="flat",
         width="64",
         height="64",
-        rgb1="0.95 0.2 0.45",
+        rgb1="0.35 0.0 0.1",
         mark="random",
         random="0.5",
-        markrgb="0.1 0.05 0.2",
+        markrgb="1.0 0.6 0.75",
     )
     rep = body.NOISE_LENGTH_PER_REPEAT / noise_length if noise_length else 3.0
     ET.SubElement(

@@ -1,0 +1,117 @@
+"""Writing a Sequence for people and other tools: video, ground-truth table, camera file.
+
+All files are written atomically (temporary file in the same directory, then os.replace).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from geotrack import _gl
+
+_gl.select_backend()
+
+import cv2  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from geotrack.errors import GeoTrackError  # noqa: E402
+from sim_scenes.sequence import Sequence, atomic_write  # noqa: E402
+
+__all__ = ["check_writable", "qpos_columns", "ground_truth_rows", "write_video", "write_all"]
+
+
+def check_writable(directory) -> Path:
+    """Create ``directory`` if needed and check a file can be written there."""
+    path = Path(directory)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as err:
+        raise GeoTrackError(
+            f"output directory {str(path)!r} is not writable ({err.strerror or err}); "
+            f"pass --out with a directory you can write to"
+        ) from err
+    return path
+
+
+def qpos_columns(model: mujoco.MjModel) -> list[str]:
+    """Column names of qpos, by joint: ``root_x .. root_qz`` for the free joint, else the
+    joint name (radians for hinges, metres for slides)."""
+    cols = []
+    for j in range(model.njnt):
+        name = model.joint(j).name
+        jtype = mujoco.mjtJoint(model.jnt_type[j])
+        if jtype == mujoco.mjtJoint.mjJNT_FREE:
+            cols += [f"{name}_{c}" for c in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+        elif jtype == mujoco.mjtJoint.mjJNT_BALL:
+            cols += [f"{name}_{c}" for c in ("qw", "qx", "qy", "qz")]
+        else:
+            cols.append(name)
+    return cols
+
+
+def ground_truth_rows(seq: Sequence) -> tuple[list[str], np.ndarray]:
+    """Header and table (T, 1 + nq + 3 k): frame, qpos by joint, world positions (metres) of
+    the k constrained sites."""
+    model = mujoco.MjModel.from_xml_string(seq.body_xml)
+    data = mujoco.MjData(model)
+    sites = list(dict.fromkeys(c.site for c in seq.constraints))
+    header = ["frame", *qpos_columns(model)]
+    header += [f"{s}_{c}" for s in sites for c in ("x", "y", "z")]
+    rows = np.empty((seq.n_frames, len(header)))
+    for t, q in enumerate(seq.qpos):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pos = [data.site(s).xpos for s in sites]
+        rows[t] = np.concatenate([[t], q, *pos]) if pos else np.concatenate([[t], q])
+    return header, rows
+
+
+def write_video(path, frames: np.ndarray, fps: float) -> Path:
+    """Frames (T, H, W, 3) uint8 RGB -> an MPEG-4 (mp4v) video at ``fps``, atomically."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        h, w = frames.shape[1:3]
+        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+        if not writer.isOpened():
+            raise GeoTrackError(f"OpenCV cannot write an mp4v video to {str(path)!r}")
+        for frame in frames:
+            writer.write(np.ascontiguousarray(frame[:, :, ::-1]))
+        writer.release()
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def write_all(seq: Sequence, out_dir, name: str) -> dict[str, Path]:
+    """Write ``name.mp4``, ``ground_truth.csv``, ``camera.json`` and ``name.npz`` to
+    ``out_dir``; returns the paths by kind."""
+    out = check_writable(out_dir)
+    header, rows = ground_truth_rows(seq)
+    text = io.StringIO()
+    writer = csv.writer(text)
+    writer.writerow(header)
+    for r in rows:
+        writer.writerow([int(r[0]), *(f"{v:.17g}" for v in r[1:])])
+    paths = {
+        "video": write_video(out / f"{name}.mp4", seq.frames, seq.fps),
+        "ground_truth": out / "ground_truth.csv",
+        "camera": out / "camera.json",
+    }
+    atomic_write(paths["ground_truth"], lambda f: f.write(text.getvalue().encode()))
+    cam = json.dumps(seq.camera.to_dict(), indent=2).encode()
+    atomic_write(paths["camera"], lambda f: f.write(cam))
+    paths["sequence"] = seq.save(out / f"{name}.npz")
+    return paths
