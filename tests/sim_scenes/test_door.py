@@ -61,7 +61,7 @@ def test_door_angle_range_and_door_follows_hand(motion, body_model):
     np.testing.assert_allclose(-(hand - hand[0]), angles, atol=1e-6)
 
 
-def test_seeds_reproduce_and_differ():
+def test_seeds_reproduce_and_differ(motion):
     assert door.params(0) == door.params(0)
     assert door.params(0) != door.params(1)
     opening = [door.params(s).open_deg for s in range(50)]
@@ -70,6 +70,8 @@ def test_seeds_reproduce_and_differ():
     b = door.build(n_frames=20, width=160, height=120, fps=FPS, seed=3)
     np.testing.assert_array_equal(a.qpos, b.qpos)
     np.testing.assert_array_equal(a.camera.R, b.camera.R)
+    assert not np.allclose(a.camera.R, motion.camera.R)  # seed 3 vs the seed-0 fixture
+    assert not np.allclose(a.qpos, motion.qpos[:20])
 
 
 def test_joint_limits_and_still_joints(motion, body_model):
@@ -142,20 +144,47 @@ def test_image_motion_and_limb_width(motion, body_model):
     assert np.all(inside & (uv[..., 1] < cam.height - 1))
 
 
-def test_render_shows_hand_at_grip(tmp_path, monkeypatch):
+def test_registry_render_and_config(tmp_path, monkeypatch):
     monkeypatch.setenv("GEOTRACK_CACHE", str(tmp_path))
-    seq = sim_scenes.render("door", n_frames=8, width=320, height=240, seed=0, cache=False)
-    assert seq.frames.shape == (8, 240, 320, 3)
-    assert seq.config["scene"] == "door" and seq.config["radius_m"] > 0
+    assert "door" in sim_scenes.names()
+    seq = sim_scenes.render("door", n_frames=2, width=64, height=48, seed=0, cache=False)
+    assert seq.frames.shape == (2, 48, 64, 3)
+    assert seq.config["scene"] == "door" and seq.config["n_frames"] == 2
+    assert seq.config["radius_m"] == pytest.approx(door.params(0, seq.config["attempt"]).radius)
+    assert seq.tracked_joints == door.TRACKED_JOINTS
+    mujoco.MjModel.from_xml_string(seq.body_xml)  # the body alone, no door
+    assert "door_panel" not in seq.body_xml and "door_panel" in seq.scene_xml
+
+
+def test_render_shows_hand_at_grip():
+    """Every 11th frame of the default opening at 320x240: the hand covers the grip."""
+    m = door.build(n_frames=N, width=320, height=240, fps=FPS, seed=0)
+    pick = np.arange(0, N, 11)
+    seq = sim_scenes.render_motion(
+        m.scene_xml,
+        m.qpos[pick],
+        m.camera,
+        body_xml=m.body_xml,
+        env_qpos={k: np.asarray(v)[pick] for k, v in m.env_qpos.items()},
+    )
     model = mujoco.MjModel.from_xml_string(seq.body_xml)
     hand = model.body("hand_r").id
-    grip = _sites(model, seq.qpos, "grip_r")
-    uv = np.rint(seq.camera.project(grip)).astype(int)
+    uv = np.rint(seq.camera.project(_sites(model, seq.qpos, "grip_r"))).astype(int)
     hits = 0
-    for t in range(len(seq.qpos)):
-        u, v = uv[t]
-        patch = seq.segmentation[t, v - 2 : v + 3, u - 2 : u + 3]
-        hits += bool(np.any(patch == hand))
-        assert (seq.segmentation[t] >= 0).sum() > 2000  # the body is large in the image
-    assert hits >= 0.8 * len(seq.qpos)
+    for t, (u, v) in enumerate(uv):
+        hits += bool(np.any(seq.segmentation[t, v - 1 : v + 2, u - 1 : u + 2] == hand))
+        # Measured 2026-12-12 at 640x480: 30,000-32,300 body pixels, 470-670 hand pixels;
+        # a quarter of that at 320x240, checked with a ~2x margin.
+        assert (seq.segmentation[t] >= 0).sum() > 4000
+        assert (seq.segmentation[t] == hand).sum() > 60
+    assert hits >= 0.8 * len(pick)
     assert np.std(seq.frames[0].astype(float)) > 30  # high-contrast texture everywhere
+
+
+def test_motion_is_smooth(motion, body_model):
+    """No joint jumps between frames; the door starts and ends at rest."""
+    adr = [body_model.joint(j).qposadr[0] for j in door.TRACKED_JOINTS]
+    step = np.degrees(np.abs(np.diff(motion.qpos[:, adr], axis=0)))
+    assert step.max() <= 5.0  # the scene's own limit (door._MAX_STEP_DEG)
+    angles = np.asarray(motion.env_qpos[door.HINGE_JOINT])
+    assert angles[1] == 0.0 and angles[-1] == angles[-2]
