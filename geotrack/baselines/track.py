@@ -87,7 +87,11 @@ class FlowFitOptions:
         2 px from a silhouette (DIS's 8 px patches and Farneback's window mix the
         background's motion into the border pixels; the tracker's default is 1).
     point_stride : int
-        Sample the flow at every ``point_stride``-th model pixel in rows and columns.
+        Sample the flow at every ``point_stride``-th model pixel in rows and columns. 2 by
+        default: the flow is smooth over a DIS patch (8 px) or a Farneback window, so a
+        quarter of the pixels carries the same information (door, 640x480, frames 30–60,
+        2026-12-12: grip error 16.3 / 16.2 / 16.4 mm with DIS medium at stride 1 / 2 / 3,
+        16.0 / 15.9 / 16.1 with Farneback) at about half the fit time.
     min_points_fraction : float
         A frame with fewer model points than this fraction of the first frame's is
         FEW_POINTS (as ``TrackerOptions.min_points_fraction``).
@@ -99,7 +103,7 @@ class FlowFitOptions:
     method: str = "dis-medium"
     fit: FitOptions = field(default_factory=FitOptions)
     erosion_px: int = 2
-    point_stride: int = 1
+    point_stride: int = 2
     min_points_fraction: float = 0.2
     max_frame_motion: float = 1.0
 
