@@ -491,6 +491,10 @@ def run(args) -> int:
     table = bench_table(seq, model, methods, results, flow_only)
     path = write_csv(out / f"{args.scene}.csv", table)
     print(_format(table))
+    ms = table.set_index("method")["ms_median"]
+    for other in ("dis-medium", "dis-medium-constrained"):
+        if REFERENCE in ms and other in ms:
+            print(f"geotrack {REFERENCE} / {other}: {ms[REFERENCE] / ms[other]:.2f}x the time")
     print(f"wrote {path}")
     if not args.no_scaling:
         import matplotlib.pyplot as plt

@@ -7,6 +7,7 @@ project's default ``--benchmark-disable`` each case runs once as a plain test.
 
 import cv2
 import numpy as np
+import pandas as pd
 import pytest
 
 import geotrack
@@ -94,3 +95,20 @@ def test_bench_visible_points(benchmark, arm_problem):
 def test_bench_cli_refuses_bad_options(argv, match, capsys):
     assert bench.main(argv) == 1
     assert match in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_bench_cli_writes_the_table(tmp_path, capsys):
+    """End to end on 3 tiny door frames: one geotrack method, one baseline, its flow alone."""
+    argv = ["--frames", "3", "--width", "160", "--height", "120", "--repeat", "1"]
+    argv += ["--methods", "constrained,dis-medium", "--no-scaling", "--out", str(tmp_path)]
+    assert bench.main(argv) == 0
+    table = pd.read_csv(tmp_path / "door.csv")
+    assert list(table["method"]) == ["constrained", "dis-medium", "flow-only:dis-medium"]
+    assert table.loc[0, "ratio_to_constrained"] == 1.0
+    assert (table["ms_min"] <= table["ms_median"]).all()
+    assert (table["ms_median"] <= table["ms_max"]).all()
+    dis = table.loc[1]
+    assert 0 < dis["flow_ms_median"] < dis["ms_median"]
+    assert np.isfinite(dis["site_err_mm"]) and np.isfinite(dis["mpjpe_mm"])
+    assert "geotrack constrained / dis-medium" in capsys.readouterr().out
