@@ -8,19 +8,24 @@ height ``handle_height``, so the right hand's grip site ``grip_r`` runs on the c
     |p_xy - hinge_xy| = radius  (Cylinder, axis z)   and   p_z = handle_height  (Plane)
 
 and the door angle *is* the hand's angle around the axis: the knob is put exactly on
-``grip_r`` in every frame by IK of the right arm (to 1e-9 m).
+``grip_r`` in every frame by IK of the right arm (polished to ~1e-13 m, accepted <= 1e-7 m).
 
 Geometry: the person stands on the hinge side, ahead of the swinging door (so the door
-never sweeps through the body), feet fixed, facing the latch side. A standard 0.8 m door
-cannot be opened 60-90 degrees with fixed feet (the knob's chord is ~1 m, beyond the arm's
-reach at knob height 0.4 m below the shoulder); this 0.6 m door can, with the torso leaning
-forward to reach the knob and back while pulling.
+never sweeps through the body): 0.72 m from the hinge, 26 degrees beyond the door's final
+angle, feet fixed, facing the latch side. A standard 0.8 m door cannot be opened 60-90
+degrees with fixed feet (the knob's chord is ~1 m, beyond the arm's reach at knob height
+0.4 m below the shoulder); this 0.6 m door can, with the torso leaning forward to reach the
+knob and back while pulling.
 
 Motion: the door angle follows a C2 quintic ease from 0 to ``open_deg``. Reference postures
-of the torso (spine flex/lateral/rotation) and the right arm are solved at key door angles
-by a collision-aware least-squares fit (reach the knob, keep >= 12 mm from the door, lean as
-little as possible), smoothed, and splined over the opening progress; the right arm is then
-solved exactly per frame with sim_scenes._ik. Legs, left arm and neck are constant.
+of the torso (spine flex/lateral/rotation, bounded to a moderate lean) and the right arm are
+solved at 13 key door angles by a collision-aware least-squares fit (reach the knob, keep
+>= 12 mm between the body and the door and between the arm and the trunk, lean as little
+as possible) and splined over the opening progress; the right arm is then solved exactly
+per frame with sim_scenes._ik (the torso joins in, least-norm, in the rare frame where the
+arm alone falls short between keys). Legs, left arm and neck are constant. A seed whose
+draw fails a check (reach, interpenetration, a joint jumping > 5 degrees between frames)
+is re-drawn deterministically (``params(seed, attempt)``, recorded in the config).
 
 The motion is a function of time: a render of n frames is the first n frames of a longer
 one with the same seed (the camera is fitted to max(n, 100) frames).
@@ -445,7 +450,8 @@ def _check_smooth(model, qpos) -> None:
 
 # -- camera ---------------------------------------------------------------------------------
 def _fit_camera(p: DoorParams, model, qpos, width: int, height: int) -> Camera:
-    """A static camera in front of the person, on the door's open side, framing the body."""
+    """A static camera behind the person's right shoulder (the door's open side), framing
+    the whole body over the trajectory."""
     data = mujoco.MjData(model)
     pts, rad = [], []
     for q in qpos:
