@@ -278,11 +278,10 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
     start = time.perf_counter()
     qs[0] = model.clip(q0)
     gray_prev = to_gray(frames[0])
-    n_first = len(
-        renderer.visible_points(qs[0], erosion_px=options.erosion_px, stride=options.point_stride)[
-            0
-        ]
+    view = renderer.visible_points(
+        qs[0], erosion_px=options.erosion_px, stride=options.point_stride
     )
+    n_first = len(view[0])
     diags = [
         FlowFrameDiagnostics(
             0,
@@ -299,16 +298,19 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
     for t in range(1, T):
         start = time.perf_counter()
         gray = to_gray(frames[t])
+        t_flow = time.perf_counter()
         flow = flow_fn(gray_prev, gray)
-        flow_seconds = time.perf_counter() - start
-        points, uv, *_ = renderer.visible_points(
-            qs[t - 1], erosion_px=options.erosion_px, stride=options.point_stride
-        )
+        flow_seconds = time.perf_counter() - t_flow
+        points, uv = view[0], view[1]  # model pixels at the pose of frame t − 1
         targets = uv + sample(flow, uv)
         fit = fit_to_targets(model, camera, qs[t - 1], points, targets, constraints, options.fit)
         qs[t], status = _accept(model, qs[t - 1], fit, len(points), n_first, options)
         if status is not FrameStatus.OK:
             log.warning("frame %d: %s", t, status.value)
+        if t + 1 < T:
+            view = renderer.visible_points(
+                qs[t], erosion_px=options.erosion_px, stride=options.point_stride
+            )
         diags.append(
             FlowFrameDiagnostics(
                 fit.iterations,
@@ -437,10 +439,11 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
     for t in range(1, T):
         start = time.perf_counter()
         gray = to_gray(frames[t])
+        t_flow = time.perf_counter()
         tracked, ok = track_features(gray_prev, gray, corners.uv, options.klt)
+        flow_seconds = time.perf_counter() - t_flow
         corners.uv = tracked
         corners.keep(ok)
-        flow_seconds = time.perf_counter() - start
         fit = fit_to_targets(
             model, camera, qs[t - 1], corners.points, corners.uv, constraints, options.fit
         )
