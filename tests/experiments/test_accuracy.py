@@ -5,7 +5,7 @@ own constraints) and tracked by the robust default tracker without ("gradient") 
 ("constrained") the known constraints, through ``experiments.run.run_scene``.
 
 Bounds = measured value + margin; every assert says what was measured (2026-12-12, tracker
-92f2569, scenes ceb21dc, via ``run_scene(scene, n_frames=40, width=320, height=240)``).
+92f2569, scenes d2aafe6, via ``run_scene(scene, n_frames=40, width=320, height=240)``).
 Absolute errors: 1.5x the measured value (the tracker is deterministic for a given build;
 the margin absorbs small tracker and scene changes, which moved these numbers by up to
 ~3x during development), sub-0.1 mm violations get an absolute margin. Ratios gradient /
@@ -29,25 +29,25 @@ def ski():
 
 def test_ski_constraints_beat_gradient_only(ski):
     grad, cons = ski.row("gradient"), ski.row("constrained")
-    # measured: MPJPE 90.7 mm vs 27.7 mm → ratio 3.3
-    assert grad["mpjpe_mm"] / cons["mpjpe_mm"] > 1.8
-    # measured: ski contact-site error 86.1 mm vs 36.3 mm → ratio 2.4
-    assert grad["site_err_mm"] / cons["site_err_mm"] > 1.5
-    # measured: distance of the ski sites to the true slope 10.0 mm vs 0.0122 mm → ratio 830
+    # measured: MPJPE 62.5 mm vs 22.0 mm → ratio 2.8
+    assert grad["mpjpe_mm"] / cons["mpjpe_mm"] > 1.6
+    # measured: ski contact-site error 160.7 mm vs 42.8 mm → ratio 3.8
+    assert grad["site_err_mm"] / cons["site_err_mm"] > 1.8
+    # measured: distance of the ski sites to the true slope 110.6 mm vs 0.138 mm → ratio 800
     assert grad["site_violation_mm"] / cons["site_violation_mm"] > 50.0
-    # measured: joint-angle RMSE 11.0 deg vs 4.93 deg → ratio 2.2
-    assert grad["joint_rmse_deg"] / cons["joint_rmse_deg"] > 1.4
+    # measured: joint-angle RMSE 10.5 deg vs 6.02 deg → ratio 1.7
+    assert grad["joint_rmse_deg"] / cons["joint_rmse_deg"] > 1.2
 
 
 def test_ski_constrained_absolute_bounds(ski):
     cons = ski.row("constrained")
-    assert cons["mpjpe_mm"] < 42.0  # measured 27.7 mm
-    assert cons["site_err_mm"] < 55.0  # measured 36.3 mm
-    assert cons["site_violation_mm"] < 0.1  # measured 0.0122 mm
-    assert cons["joint_rmse_deg"] < 7.5  # measured 4.93 deg
-    assert cons["lost_frame"] == -1  # measured: never lost (gradient-only: lost at frame 17)
-    # one plane leaves the drift parallel to the slope (paper, sec. 4.1): measured, all but
-    # 0.001 % of the remaining site error is parallel to the plane
+    assert cons["mpjpe_mm"] < 33.0  # measured 22.0 mm
+    assert cons["site_err_mm"] < 64.0  # measured 42.8 mm
+    assert cons["site_violation_mm"] < 0.25  # measured 0.138 mm
+    assert cons["joint_rmse_deg"] < 9.0  # measured 6.02 deg
+    assert cons["lost_frame"] == -1  # measured: never lost (gradient-only: lost at frame 19)
+    # one plane leaves the drift parallel to the slope (paper, sec. 4.1): measured, the
+    # parallel component is 99.99 % of the remaining site error (42.781 of 42.783 mm)
     assert cons["site_parallel_mm"] > 0.95 * cons["site_err_mm"]
 
 
