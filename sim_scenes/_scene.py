@@ -12,6 +12,7 @@ environment, exposing
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -119,6 +120,7 @@ def render_motion_impl(
     }
     cfg.update(config or {})
     cfg.update(motion.params)
+    cfg = json.loads(json.dumps(cfg))  # JSON-normal (tuples -> lists) so it survives save/load
     return Sequence(
         frames=frames,
         qpos=qpos,
