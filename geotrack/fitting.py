@@ -6,7 +6,7 @@ algebraic "Kåsa" circle/sphere fit) refined by ``scipy.optimize.least_squares``
 *geometric* point-to-surface distances with a robust loss.
 
 Robust loss
-    ``loss="soft_l1"`` minimises ``Σ 2 f² (sqrt(1 + (r/f)²) − 1)``: quadratic for residuals
+    ``loss="soft_l1"`` minimises ``Σ f² (sqrt(1 + (r/f)²) − 1)``: quadratic for residuals
     ``|r| ≪ f`` and linear beyond, so a few grossly wrong points (a tracker that lost the
     hand for some frames) pull the fit far less than in plain least squares.
     ``f_scale`` is ``f`` in **metres**: the residual size up to which points count as
@@ -24,8 +24,9 @@ thickness normal to their best plane is below ``min_thickness`` (default 5 %) of
 extent: the points are then a plane section of the surface, which leaves a sphere's centre
 on a whole line and a cylinder's axis tilt to a second-order effect (a section at tilt θ
 is an ellipse with axes r and r/cos θ), so any drift in them decides the fit — measured:
-a cylinder fitted to a tracked door-handle arc came out tilted 36° with a 14 cm radius
-error. Use :func:`fit_circle` for such points. A point set the refinement cannot
+a cylinder fitted to the tracked palm arc of the door-like arm clip of
+tests/geotrack/test_estimate.py came out tilted 36° with a 14 cm radius error. Use
+:func:`fit_circle` for such points. A point set the refinement cannot
 pin down — the Gauss–Newton matrix ``JᵀJ`` at the solution is (numerically) singular, or
 the radius' standard error ``σ_r = σ · sqrt((JᵀJ)⁻¹_rr)`` (σ = 1.4826 × the median absolute
 residual, J weighted by the robust loss) exceeds ``max_radius_error`` of
