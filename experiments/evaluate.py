@@ -48,8 +48,16 @@ def joint_spec(model, joints=None) -> list[tuple[str, str, int]]:
 
 
 def body_trajectory(model, qpos) -> np.ndarray:
-    """Joint centres (T, n_bodies, 3), metres, world frame, via BodyModel.body_positions."""
-    return np.stack([model.body_positions(q) for q in np.asarray(qpos)])
+    """Joint centres (T, n_bodies, 3), metres, world frame, via BodyModel.body_positions.
+
+    A frame whose qpos is not finite (a method that failed there) gives NaN positions."""
+    nan = np.full((len(model.body_names), 3), np.nan)
+    return np.stack(
+        [
+            model.body_positions(q) if np.all(np.isfinite(q)) else nan
+            for q in np.asarray(qpos, dtype=float)
+        ]
+    )
 
 
 def _root_index(model) -> int:
@@ -151,7 +159,12 @@ def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataF
     )
     site_err, site_par, site_nor, site_vio = [], [], [], []
     for site, true_pos in truth.sites.items():
-        est = np.stack([model.site_positions(q, [site])[0] for q in out.qpos])
+        est = np.stack(
+            [
+                model.site_positions(q, [site])[0] if np.all(np.isfinite(q)) else np.full(3, np.nan)
+                for q in out.qpos
+            ]
+        )
         comp = M.site_error_components_mm(est, true_pos, truth.normals[site])
         vio = M.constraint_violation_mm(est, true_locus(truth.loci[site]))
         cols[f"site_{site}_err_mm"] = comp["total_mm"]
@@ -217,7 +230,8 @@ def summary_row(
         )
     row.update(
         {
-            "lost_frame": M.first_lost_frame(table["mpjpe_mm"].to_numpy(), lost_mm),
+            # a frame without a finite pose counts as lost
+            "lost_frame": M.first_lost_frame(table["mpjpe_mm"].fillna(np.inf).to_numpy(), lost_mm),
             "lost_threshold_mm": lost_mm,
             # frame 0 is the given pose: time only the tracked frames
             "time_ms_median": float(np.nanmedian(table["time_ms"].iloc[1:]))

@@ -68,12 +68,14 @@ def tum_lines(times, positions, rotations) -> str:
 
 
 def write_tum(directory, model, qpos, fps: float) -> list[Path]:
-    """One TUM file per body (joint centre) of ``model`` for the trajectory ``qpos``."""
+    """One TUM file per body (joint centre) of ``model`` for the trajectory ``qpos``;
+    frames without a finite pose are left out (TUM lines carry their timestamp)."""
     q = np.asarray(qpos, dtype=float)
-    poses = [model.body_poses(qi) for qi in q]
-    xpos = np.stack([p[0] for p in poses])  # (T, nbody, 3), body 0 = world
-    xmat = np.stack([p[1] for p in poses])
-    times = np.arange(len(q)) / fps
+    frames = np.flatnonzero(np.all(np.isfinite(q), axis=1))  # TUM has gaps, not NaN
+    poses = [model.body_poses(q[i]) for i in frames]
+    xpos = np.stack([p[0] for p in poses]).reshape(len(frames), -1, 3)  # body 0 = world
+    xmat = np.stack([p[1] for p in poses]).reshape(len(frames), -1, 3, 3)
+    times = frames / fps
     paths = []
     for i, name in enumerate(model.body_names):
         path = Path(directory) / f"{name}.txt"

@@ -254,9 +254,13 @@ def procrustes_mpjpe_mm(est, true) -> np.ndarray:
     Returns
     -------
     ndarray of shape (T,)
+        NaN for frames with non-finite positions.
     """
     est, true = _positions(est, true)
-    aligned = np.stack([_umeyama(e, t) for e, t in zip(est, true, strict=True)])
+    ok = np.all(np.isfinite(est), axis=(1, 2)) & np.all(np.isfinite(true), axis=(1, 2))
+    aligned = np.full_like(est, np.nan)
+    for i in np.flatnonzero(ok):
+        aligned[i] = _umeyama(est[i], true[i])
     return mpjpe_mm(aligned, true)
 
 

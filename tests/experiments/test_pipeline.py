@@ -121,3 +121,22 @@ def test_methods_see_only_frames_camera_model_first_pose_and_constraints(sequenc
     np.testing.assert_array_equal(ctx.q0, sequence.qpos[0])
     assert ctx.frames.shape == sequence.frames.shape
     assert ctx.constraints == sequence.constraints
+
+
+def test_a_method_that_fails_at_a_frame_is_lost_there(sequence, tmp_path):
+    from experiments import methods as registry
+
+    def failing(ctx):
+        q = sequence.qpos.copy()
+        q[3:] = np.nan
+        return registry.MethodOutput(q, np.zeros(T), ("",) * T, np.zeros(T, int))
+
+    registry.register(registry.Method("oracle-fail", "test only", failing))
+    try:
+        res = run_scene(sequence, methods=["oracle-fail"], out=tmp_path, progress=False)
+    finally:
+        del registry.METHODS["oracle-fail"]
+    f = res.methods["oracle-fail"].frames
+    np.testing.assert_allclose(f["mpjpe_mm"][:3], 0.0, atol=1e-9)
+    assert f["mpjpe_mm"][3:].isna().all() and f["mpjpe_pa_mm"][3:].isna().all()
+    assert res.row("oracle-fail")["lost_frame"] == 3
