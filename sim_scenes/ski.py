@@ -19,7 +19,7 @@ one with the same seed (the camera is fitted to max(n, 140) frames).
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 from geotrack import _gl
@@ -104,8 +104,19 @@ class SkiParams:
     cam_height: float
 
 
-def params(seed: int) -> SkiParams:
-    """The seeded variation: slope angle, speed, turn timing and size, camera placement."""
+def params(seed: int, **overrides) -> SkiParams:
+    """The seeded variation: slope angle, speed, turn timing and size, camera placement.
+
+    Keyword overrides replace single fields, e.g. ``params(0, slope_deg=25.0)``.
+    """
+    known = [f.name for f in fields(SkiParams)]
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise GeoTrackError(f"unknown ski parameters {unknown}; known: {known}")
+    return replace(_seeded(seed), **overrides)
+
+
+def _seeded(seed: int) -> SkiParams:
     rng = np.random.default_rng([int(seed), 0x5C1])
     first = rng.uniform(0.3, 0.9)
     gaps = rng.uniform(1.25, 1.8, size=10)
@@ -346,14 +357,25 @@ def _fit_camera(p: SkiParams, model, qpos, width: int, height: int) -> Camera:
     )
 
 
-def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> Motion:
-    """The ski scene's motion, camera and constraints (see sim_scenes._scene)."""
+def build(
+    *,
+    n_frames: int,
+    width: int,
+    height: int,
+    fps: float,
+    seed: int,
+    ski_params: SkiParams | None = None,
+) -> Motion:
+    """The ski scene's motion, camera and constraints (see sim_scenes._scene).
+
+    ``ski_params`` (from :func:`params`, e.g. another slope angle) replaces the seeded ones.
+    """
     if n_frames > MAX_FRAMES:
         raise GeoTrackError(
             f"the ski scene has at most {MAX_FRAMES} frames (the slope run is planned for "
             f"{MAX_FRAMES / fps:.0f} s); got n_frames={n_frames}"
         )
-    p = params(seed)
+    p = _seeded(seed) if ski_params is None else ski_params
     plan = max(n_frames, _PLAN_FRAMES)
     model, qpos = _solve(p, plan, fps)
     camera = _fit_camera(p, model, qpos, width, height)

@@ -183,3 +183,26 @@ def test_shading_off_is_pure_albedo(scene_cache):
 def test_ski_rejects_too_many_frames():
     with pytest.raises(GeoTrackError, match="at most 300 frames"):
         sim_scenes.render("ski", n_frames=301, width=160, height=120, cache=False)
+
+
+def test_slope_angle_is_configurable():
+    motion = ski.build(
+        n_frames=3, width=64, height=48, fps=30.0, seed=0, ski_params=ski.params(0, slope_deg=26.0)
+    )
+    normal = motion.constraints[0].surface.normal
+    assert np.degrees(np.arccos(normal[2])) == pytest.approx(26.0, abs=1e-9)
+    assert motion.params["ski"]["slope_deg"] == 26.0
+    with pytest.raises(GeoTrackError, match=r"unknown ski parameters \['slope'\]"):
+        ski.params(0, slope=10.0)
+
+
+def test_gl_failure_becomes_a_clear_error(monkeypatch):
+    def broken(*args, **kwargs):
+        raise mujoco.FatalError("gladLoadGL error")
+
+    monkeypatch.setattr(mujoco, "Renderer", broken)
+    seq_model = mujoco.MjModel.from_xml_string(ski.body_xml())
+    from sim_scenes._render import SceneRenderer
+
+    with pytest.raises(RuntimeError, match="could not create an off-screen OpenGL context"):
+        SceneRenderer(seq_model, seq_model, 64, 48)
