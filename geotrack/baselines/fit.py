@@ -151,7 +151,9 @@ def fit_to_targets(
             f"targets must have shape ({len(points)}, 2), one per model point; got {targets.shape}"
         )
     q = np.asarray(qpos, dtype=float)
-    n = len(points)
+    # Sorted by body, the tracker's rows and point transforms run one product per body.
+    order = np.argsort(points.body, kind="stable")
+    points, targets = points.subset(order), targets[order]
     done = 0
     ok = True
     for it in range(options.iterations):
@@ -163,16 +165,16 @@ def fit_to_targets(
             ok = False
             break
         cam, world, bodies, tgt = cam[front], world[front], points.body[front], targets[front]
-        P = camera.projection_jacobian(cam)  # (N, 2, 3) pixels per metre, camera frame
-        rows_u = pixel_rows(P[:, 0], camera.R, bodies, world, xpos, jacp, jacr)
-        rows_v = pixel_rows(P[:, 1], camera.R, bodies, world, xpos, jacp, jacr)
+        # Rows interleaved (u_0, v_0, u_1, v_1, ...) keep the points sorted by body.
+        P = camera.projection_jacobian(cam).reshape(-1, 3)  # (2N, 3) pixels per metre
+        A = pixel_rows(
+            P, camera.R, np.repeat(bodies, 2), np.repeat(world, 2, axis=0), xpos, jacp, jacr
+        )
         res = tgt - camera.project_camera(cam)
-        A = np.concatenate([rows_u, rows_v])
-        r = np.concatenate([res[:, 0], res[:, 1]])
+        r = res.reshape(-1)
         rho = None
         if options.robust == "huber" and it > 0:
-            w_pt = _huber(np.hypot(res[:, 0], res[:, 1]), options.huber_px)
-            rho = np.concatenate([w_pt, w_pt])
+            rho = np.repeat(_huber(np.hypot(res[:, 0], res[:, 1]), options.huber_px), 2)
         C, c, w = constraint_rows(body, q, constraints)
         dq, _ = solve_stacked(A, r, rho, C, c, w, damping=options.damping)
         done = it + 1
@@ -182,9 +184,7 @@ def fit_to_targets(
         q = body.integrate(q, dq)
         if np.max(np.abs(dq), initial=0.0) < options.tolerance:
             break
-    residuals = (
-        np.linalg.norm(targets - project_points(body, camera, q, points), axis=1)
-        if n
-        else np.zeros(0)
-    )
+    residuals = np.empty(len(points))
+    if len(points):
+        residuals[order] = np.linalg.norm(targets - project_points(body, camera, q, points), axis=1)
     return FitResult(q, done, residuals, ok)
