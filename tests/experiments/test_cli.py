@@ -89,3 +89,35 @@ def test_parser_accepts_the_documented_options():
     assert args.noise == 2.5 and args.no_shading and args.jobs == 2
     assert run._targets(args) == ("weights", ["ski"])
     assert run._check(args) == ["gradient"]
+
+
+@pytest.mark.slow
+def test_cli_end_to_end_on_a_tiny_door_clip(tmp_path, capsys):
+    argv = [
+        "door",
+        "--frames",
+        "6",
+        "--width",
+        "160",
+        "--height",
+        "120",
+        "--methods",
+        "gradient,constrained",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
+    assert run.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "| constrained |" in out and f"door: wrote {tmp_path}" in out
+    for name in (
+        "metrics.csv",
+        "summary.csv",
+        "summary.md",
+        "run.json",
+        "fig_overlays.png",
+        "fig_site.png",
+        "trajectories/constrained_qpos.csv",
+        "trajectories/tum/constrained/hand_r.txt",
+    ):
+        assert (tmp_path / name).is_file(), name
