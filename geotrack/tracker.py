@@ -449,23 +449,28 @@ def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
 
 
 def _fit_gain_offset(e, T, bodies, rho, nbody):
-    """Per-body least-squares fit ``e ≈ a_b T + c_b`` (ρ-weighted), (nbody,) each.
+    """Per-body brightness gain and offset with ``e ≈ a_b T + c_b`` (ρ-weighted), (nbody,).
 
-    Bodies with too few points or a flat reference keep gain 1 and get the mean offset;
-    the gain is clipped to [0.5, 2] so a bad frame cannot null the texture.
+    Moment matching: ``a_b = std(e) / std(T)``, ``c_b = mean(e) − a_b mean(T)``. A
+    least-squares slope ``cov(e, T) / var(T)`` would shrink towards 0 with any residual
+    misalignment (regression dilution) and fade the texture frame after frame. Bodies with
+    fewer than 20 points or a flat reference keep gain 1; the gain is clipped to [0.5, 2].
     """
-    w = np.ones(len(e)) if rho is None else rho
+    w = rho
 
     def sums(x):
         return np.bincount(bodies, weights=x, minlength=nbody)
 
-    s1, st, se, stt, ste = sums(w), sums(w * T), sums(w * e), sums(w * T * T), sums(w * T * e)
+    s1 = sums(w)
     gain, offset = np.ones(nbody), np.zeros(nbody)
     has = s1 > 0
-    det = s1 * stt - st**2
-    fit = has & (s1 >= 20) & (det > 1e-6 * np.maximum(s1 * stt, 1e-30))
-    gain[fit] = np.clip((s1[fit] * ste[fit] - st[fit] * se[fit]) / det[fit], 0.5, 2.0)
-    offset[has] = (se[has] - gain[has] * st[has]) / s1[has]
+    n = np.maximum(s1, 1e-30)
+    mt, me = sums(w * T) / n, sums(w * e) / n
+    vt = sums(w * T * T) / n - mt**2
+    ve = sums(w * e * e) / n - me**2
+    fit = has & (s1 >= 20) & (vt > 1e-8) & (ve > 0)
+    gain[fit] = np.clip(np.sqrt(ve[fit] / vt[fit]), 0.5, 2.0)
+    offset[has] = me[has] - gain[has] * mt[has]
     return gain, offset
 
 
