@@ -56,9 +56,13 @@ def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
     order = None if _is_sorted(bodies) else np.argsort(bodies, kind="stable")
     if order is not None:
         g, p, bodies = g[order], p[order], bodies[order]
+    d = p - xpos[bodies]
+    gxr = np.empty_like(g)  # g × (p − xpos_b), written out (np.cross is slow per call)
+    gxr[:, 0] = g[:, 1] * d[:, 2] - g[:, 2] * d[:, 1]
+    gxr[:, 1] = g[:, 2] * d[:, 0] - g[:, 0] * d[:, 2]
+    gxr[:, 2] = g[:, 0] * d[:, 1] - g[:, 1] * d[:, 0]
     for b, lo, hi in body_segments(bodies):
-        gb = g[lo:hi]
-        rows[lo:hi] = gb @ jacp[b] - np.cross(gb, p[lo:hi] - xpos[b]) @ jacr[b]
+        rows[lo:hi] = g[lo:hi] @ jacp[b] - gxr[lo:hi] @ jacr[b]
     if order is not None:
         rows[order] = rows.copy()
     return rows

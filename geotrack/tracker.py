@@ -45,7 +45,7 @@ from geotrack.gradients import (
 )
 from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
 from geotrack.surfaces import SiteConstraint
-from geotrack.visibility import ModelPoints, ModelRenderer
+from geotrack.visibility import ModelPoints, ModelRenderer, stride_camera
 
 __all__ = [
     "TrackerOptions",
@@ -270,10 +270,10 @@ class _Engine:
         self.constraints = constraints
         self.opt = options
         self.levels = [level_camera(camera, k) for k in range(options.pyramid_levels)]
-        self.renderer = ModelRenderer(body, camera)
         self._stacks: dict[int, list[np.ndarray]] = {}
         self._render_cache = None  # (qpos, visible_points(...) result)
-        self.stride = options.point_stride
+        self.renderer = None
+        self._set_stride(options.point_stride)
         # Brightness gain/offset per level and body, E ≈ gain · reference + offset, carried
         # from frame to frame (shading changes slowly with pose).
         self.gain = [np.ones(body.model.nbody) for _ in self.levels]
@@ -281,6 +281,17 @@ class _Engine:
 
     def close(self):
         self.renderer.close()
+
+    def _set_stride(self, stride: int) -> None:
+        """Render the model on the every-``stride``-th-pixel grid: a camera with K scaled by
+        1/stride, so its pixel (i, j) is pixel (stride·i, stride·j) of the frames and the
+        render costs 1/stride² of a full one."""
+        if self.renderer is not None:
+            self.renderer.close()
+        self.stride = stride
+        self.rcam = stride_camera(self.camera, stride)
+        self.renderer = ModelRenderer(self.body, self.rcam)
+        self._render_cache = None
 
     # image side -------------------------------------------------------------------
     def stacks(self, t: int) -> list[np.ndarray]:
@@ -299,9 +310,7 @@ class _Engine:
     # model side -------------------------------------------------------------------
     def render(self, qpos):
         if self._render_cache is None or not np.array_equal(self._render_cache[0], qpos):
-            res = self.renderer.visible_points(
-                qpos, erosion_px=self.opt.erosion_px, stride=self.stride
-            )
+            res = self.renderer.visible_points(qpos, erosion_px=self.opt.erosion_px)
             self._render_cache = (np.array(qpos), res)
         return self._render_cache[1]
 
@@ -320,8 +329,7 @@ class _Engine:
         n = len(self.render(qpos)[0]) * self.stride**2
         stride = max(self.stride, int(np.ceil(np.sqrt(n / self.opt.max_points))))
         if stride != self.stride:
-            self.stride = stride
-            self._render_cache = None
+            self._set_stride(stride)
 
     def new_template(self, t: int, qpos) -> _Template:
         points = self.render(qpos)[0]
@@ -331,11 +339,12 @@ class _Engine:
         """(N,) bool: template points unoccluded and away from silhouettes at ``qpos``."""
         _, _, _, geom, depth = self.render(qpos)
         xpos, xmat = self.body.body_poses(qpos)
-        pc = self.camera.to_camera(template.points.world(xpos, xmat))
-        uv = self.camera.project_camera(pc)
-        ok = inside(uv, self.camera.width, self.camera.height, 0.0) & (pc[:, 2] > 0)
-        iu = np.clip(np.rint(uv[:, 0]).astype(int), 0, self.camera.width - 1)
-        iv = np.clip(np.rint(uv[:, 1]).astype(int), 0, self.camera.height - 1)
+        rc = self.rcam
+        pc = rc.to_camera(template.points.world(xpos, xmat))
+        uv = rc.project_camera(pc)
+        ok = inside(uv, rc.width, rc.height, 0.0) & (pc[:, 2] > 0)
+        iu = np.clip(np.rint(uv[:, 0]).astype(int), 0, rc.width - 1)
+        iv = np.clip(np.rint(uv[:, 1]).astype(int), 0, rc.height - 1)
         ok &= geom[iv, iu] == template.points.geom
         ok &= np.abs(depth[iv, iu] - pc[:, 2]) < self.opt.depth_tolerance_m
         return ok
@@ -347,9 +356,9 @@ class _Engine:
             return template
         vis = self.visible(template, qpos)
         xpos, xmat = self.body.body_poses(qpos)
-        uv = self.camera.project(template.points.subset(vis).world(xpos, xmat))
+        uv = self.rcam.project(template.points.subset(vis).world(xpos, xmat))
         covered = np.zeros(geom.shape, bool)
-        r = self.stride  # a template point covers the pixels within one stride of it
+        r = 1  # a template point covers the render pixels next to it
         iu = np.rint(uv[:, 0]).astype(int)
         iv = np.rint(uv[:, 1]).astype(int)
         for du in range(-r, r + 1):

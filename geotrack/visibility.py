@@ -19,7 +19,7 @@ from geotrack._gl import gl_context_error
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 
-__all__ = ["ModelPoints", "ModelRenderer"]
+__all__ = ["ModelPoints", "ModelRenderer", "stride_camera", "eroded_labels"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -186,6 +186,18 @@ class ModelRenderer:
         b = self.body.model.geom_bodyid[g].astype(int)
         local = np.einsum("nji,nj->ni", xmat[b], p_world - xpos[b])
         return ModelPoints(b, g.astype(int), local), uv, z, geom, depth
+
+
+def stride_camera(camera: Camera, stride: int) -> Camera:
+    """The camera seeing every ``stride``-th pixel: its pixel (i, j) is pixel
+    (stride·i, stride·j) of ``camera`` (K scaled by 1/stride about pixel (0, 0))."""
+    if stride == 1:
+        return camera
+    K = camera.K.copy()
+    K[:2] /= stride
+    w = -(-camera.width // stride)
+    h = -(-camera.height // stride)
+    return Camera(K, camera.R, camera.t, w, h)
 
 
 def eroded_labels(labels: np.ndarray, radius: int) -> np.ndarray:
