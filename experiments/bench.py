@@ -25,7 +25,8 @@ deterministic): constrained-site error and MPJPE, mm, from :mod:`experiments.eva
 (the definitions of results/METRICS.md). Written to ``results/bench/<scene>.csv``.
 
 Scaling (unless ``--no-scaling``): geotrack ``constrained`` per frame at 320x240, 640x480
-and 1280x960 (``--scaling-frames`` frames each), and at the default resolution with the
+and 1280x960 (``--scaling-frames`` frames each, from the middle of the clip, where the body
+moves — the door's first 20 frames are still), and at the default resolution with the
 right arm's joints only, the scene's tracked joints, and every joint of the body →
 ``results/bench/scaling.csv`` and ``scaling.png``.
 
@@ -45,6 +46,7 @@ if __name__ == "__main__":
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections.abc import Callable
@@ -277,9 +279,22 @@ def _arm_joints(model) -> tuple[str, ...]:
     return tuple(j for j in model.joint_names if int(m.joint(j).bodyid[0]) in arm)
 
 
-def scaling_table(scene, *, n_frames, repeat, width, height, seed=0, log=print) -> pd.DataFrame:
-    """geotrack ``constrained`` ms/frame vs resolution and vs tracked degrees of freedom."""
+def _window(seq, start: int):
+    """``seq`` from frame ``start`` on (frames, qpos, depth, segmentation sliced)."""
+    changes = {k: getattr(seq, k)[start:] for k in ("frames", "qpos", "depth", "segmentation")}
+    return dataclasses.replace(seq, **changes)
+
+
+def scaling_table(
+    scene, *, start, n_frames, repeat, width, height, seed=0, log=print
+) -> pd.DataFrame:
+    """geotrack ``constrained`` ms/frame vs resolution and vs tracked degrees of freedom,
+    on frames ``start`` … ``start + n_frames − 1`` of the scene (mid-clip, where it moves)."""
     import sim_scenes
+
+    def render(w, h):
+        seq = sim_scenes.render(scene, n_frames=start + n_frames, width=w, height=h, seed=seed)
+        return _window(seq, start)
 
     method = bench_methods()[REFERENCE]
     rows = []
@@ -297,6 +312,7 @@ def scaling_table(scene, *, n_frames, repeat, width, height, seed=0, log=print) 
                 "pixels": seq.camera.width * seq.camera.height,
                 "joints": dofs_label,
                 "n_dofs": model.n_dofs,
+                "first_frame": start,
                 "n_frames": len(seq.frames),
                 "repeats": repeat,
                 **_spread([np.median(_ms(r)[0]) for r in runs]),
@@ -307,9 +323,9 @@ def scaling_table(scene, *, n_frames, repeat, width, height, seed=0, log=print) 
 
     for w, h in RESOLUTIONS:
         log(f"scaling: {scene} {w}x{h}")
-        seq = sim_scenes.render(scene, n_frames=n_frames, width=w, height=h, seed=seed)
+        seq = render(w, h)
         measure(seq, seq.tracked_joints, "resolution", "tracked")
-    seq = sim_scenes.render(scene, n_frames=n_frames, width=width, height=height, seed=seed)
+    seq = render(width, height)
     full = geotrack.BodyModel.from_xml(seq.body_xml)
     variants = {
         "right arm": _arm_joints(full),
@@ -501,9 +517,11 @@ def run(args) -> int:
 
         width = args.width or seq.camera.width
         height = args.height or seq.camera.height
+        n = min(args.scaling_frames, len(seq.frames))
         sc = scaling_table(
             args.scene,
-            n_frames=args.scaling_frames,
+            start=(len(seq.frames) - n) // 2,
+            n_frames=n,
             repeat=args.repeat,
             width=width,
             height=height,
