@@ -4,7 +4,8 @@ One engine, two presets (:class:`TrackerOptions`):
 
 - ``TrackerOptions.paper()`` — the paper's method: at the pose estimated for frame t, the
   model pixels of frame t give one row ``Gᵀ R J`` each with right-hand side ``−E_t``,
-  ``E_t = E_{t+1} − E_t`` at the same pixels (eqs. 1–4); the constraint rows (eq. 8) are
+  ``E_t = E_{t+1} − E_t`` at the same pixels and E_X, E_Y of frame t + 1 there
+  (eqs. 1–4); the constraint rows (eq. 8) are
   stacked under them (eq. 9) and one linear least-squares solve gives q̇; the pose is
   updated by q̇. No pyramid, no reference, σ = 2 pre-smoothing.
 - ``TrackerOptions()`` — the robust default (FINDINGS.md): the same rows, but iterated as
@@ -432,6 +433,8 @@ class _Engine:
                 gains.append(_fit_gain_offset(e, tval, bodies, rho, nbody))
         if np.max(np.abs(body.difference(q, q_pred)), initial=0.0) > opt.max_frame_motion:
             return q_pred, iterations, residual, n_used, FrameStatus.DIVERGED
+        if status is FrameStatus.OK and n_used < opt.min_points_fraction * n_first:
+            status = FrameStatus.FEW_POINTS  # the model left the image
         if len(gains) == opt.pyramid_levels:
             self.gain = [g for g, _ in reversed(gains)]
             self.offset = [o for _, o in reversed(gains)]
