@@ -257,7 +257,11 @@ def surface_table(method: str, out: MethodOutput, truth: Truth) -> pd.DataFrame:
             "site": r["site"],
             "round": r["round"],
             "distance_mm": 1000.0 * r["distance_m"],
+            "max_distance_mm": 1000.0 * r.get("max_distance_m", np.nan),
+            "best": bool(r.get("best", False)),
+            "status": r.get("status", ""),
         }
-        row.update(M.surface_errors(r["surface"], true_locus(truth.loci[r["site"]])))
+        first_site = r["site"].split("+")[0]  # sites sharing one surface: "a+b+..."
+        row.update(M.surface_errors(r["surface"], true_locus(truth.loci[first_site])))
         rows.append(row)
     return pd.DataFrame(rows)

@@ -102,7 +102,8 @@ class MethodOutput:
         Per-frame solver status names ("" where a method has none).
     iterations : ndarray of shape (T,), int (−1 where a method has none)
     surfaces : tuple of dict
-        For surface-estimating methods: one dict per (site, round) with keys ``site``,
+        For surface-estimating methods: one dict per (surface, round) with keys ``site``
+        (the sites sharing the surface joined by "+"),
         ``round``, ``distance_m`` and ``surface`` (a geotrack locus); else empty.
     note : str
         A method's own summary (the surface estimation's stop status and message).
@@ -283,19 +284,18 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             constraints=known,
             callback=callback,
         )
-        for r in est.rounds:
-            for site in sites:
-                rounds.append(
-                    {
-                        "site": site,
-                        "round": r.index,
-                        "distance_m": r.mean_distance_m,
-                        "max_distance_m": r.max_distance_m,
-                        "surface": r.surface,
-                        "best": r.index == est.best_round,
-                        "status": est.status.name,
-                    }
-                )
+        for r in est.rounds:  # one row per shared surface; "a+b" names its sites
+            rounds.append(
+                {
+                    "site": "+".join(sites),
+                    "round": r.index,
+                    "distance_m": r.mean_distance_m,
+                    "max_distance_m": r.max_distance_m,
+                    "surface": r.surface,
+                    "best": r.index == est.best_round,
+                    "status": est.status.name,
+                }
+            )
         if est.surface is not None:
             known = known + tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
         result = est.track

@@ -112,7 +112,7 @@ def _pick(results: Mapping, preferred) -> list[str]:
 
 
 def _best_surface(result, site):
-    rows = [r for r in result.output.surfaces if r["site"] == site and r.get("best")]
+    rows = [r for r in result.output.surfaces if site in r["site"].split("+") and r.get("best")]
     return rows[0]["surface"] if rows else None
 
 

@@ -140,3 +140,46 @@ def test_a_method_that_fails_at_a_frame_is_lost_there(sequence, tmp_path):
     np.testing.assert_allclose(f["mpjpe_mm"][:3], 0.0, atol=1e-9)
     assert f["mpjpe_mm"][3:].isna().all() and f["mpjpe_pa_mm"][3:].isna().all()
     assert res.row("oracle-fail")["lost_frame"] == 3
+
+
+def test_estimated_surfaces_are_scored_per_round_against_the_true_locus(sequence, tmp_path):
+    from experiments import methods as registry
+    from geotrack import Curve, Cylinder, Plane
+
+    def estimating(ctx):
+        rounds = tuple(
+            {
+                "site": "grip_r",
+                "round": k,
+                "distance_m": 0.001 / k,
+                "max_distance_m": 0.002,
+                "best": k == 2,
+                "status": "CONVERGED",
+                "surface": Curve(
+                    Cylinder([0.0, 0.5 + 0.01 / k, 0.0], [0.0, 0.0, 1.0], 0.7),
+                    Plane([0.0, 0.0, 1.0], 1.0 + 0.002 / k),
+                ),
+            }
+            for k in (1, 2)
+        )
+        return registry.MethodOutput(
+            sequence.qpos.copy(),
+            np.zeros(T),
+            ("",) * T,
+            np.zeros(T, int),
+            rounds,
+            note="grip_r: CONVERGED",
+        )
+
+    registry.register(registry.Method("oracle-estimate", "test only", estimating))
+    try:
+        run_scene(sequence, methods=["oracle-estimate"], out=tmp_path, progress=False)
+    finally:
+        del registry.METHODS["oracle-estimate"]
+    table = pd.read_csv(tmp_path / "surfaces.csv")
+    assert list(table["round"]) == [1, 2] and list(table["best"]) == [False, True]
+    # true: cylinder axis through (0, 0.5, 0), plane z = 1 (conftest)
+    np.testing.assert_allclose(table["a_axis_offset_mm"], [10.0, 5.0], atol=1e-9)
+    np.testing.assert_allclose(table["b_offset_mm"], [2.0, 1.0], atol=1e-9)
+    np.testing.assert_allclose(table["distance_mm"], [1.0, 0.5])
+    assert "grip_r: CONVERGED" in (tmp_path / "summary.md").read_text()
