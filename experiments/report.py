@@ -8,7 +8,8 @@ Layout of ``results/<scene>/``::
     run.json          config, seed, package versions, git commit, machine, wall time
     trajectories/<method>_qpos.csv, trajectories/truth_qpos.csv
     trajectories/tum/<method>/<body>.txt (and tum/truth/)
-    fig_overlays.png, fig_chronophotograph.png, fig_error_vs_frame.png, fig_site.png
+    fig_overlays.png (default tracker), fig_overlays_paper.png (the literal method),
+    fig_chronophotograph.png, fig_error_vs_frame.png, fig_site.png
 """
 
 from __future__ import annotations
@@ -175,6 +176,27 @@ def plot_site_panels(axes, scene_truth, results: Mapping, site: str, colors) -> 
     )
 
 
+def _shared_legend(fig, axes) -> None:
+    """One legend under the panels instead of one per panel (nine methods hide the data)."""
+    handles, labels = {}, []
+    for ax in axes:
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in handles:
+                handles[label] = h
+                labels.append(label)
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.legend(
+        [handles[k] for k in labels],
+        labels,
+        loc="lower center",
+        ncol=min(len(labels), 6),
+        fontsize=7,
+        frameon=False,
+    )
+
+
 def write_figures(out: Path, seq, model, results: Mapping, *, every=None) -> list[Path]:
     """The scene's standard figures (see the module docstring)."""
     colors = F.method_colors(list(results))
@@ -200,6 +222,17 @@ def write_figures(out: Path, seq, model, results: Mapping, *, every=None) -> lis
     )
     paths.append(save_figure(fig, out / "fig_overlays.png"))
     plt.close(fig)
+    literal = [n for n in ("paper-gradient", "paper-constrained") if n in results]
+    if literal:  # the paper's own method, gradient-only beside constrained (Figs. 1-4)
+        fig = F.figure_overlays(
+            np.asarray(seq.frames),
+            uv(truth.bodies),
+            {n: uv(est_bodies[n]) for n in literal},
+            bones,
+            every=every,
+        )
+        paths.append(save_figure(fig, out / "fig_overlays_paper.png"))
+        plt.close(fig)
 
     pair = _pick(results, ["gradient", "constrained"])
     travel = np.linalg.norm(truth.bodies[-1, truth.root] - truth.bodies[0, truth.root])
@@ -226,7 +259,7 @@ def write_figures(out: Path, seq, model, results: Mapping, *, every=None) -> lis
             colors=colors,
             logy=True,
         )
-    fig.tight_layout()
+    _shared_legend(fig, axes[0])
     paths.append(save_figure(fig, out / "fig_error_vs_frame.png"))
     plt.close(fig)
 
@@ -235,7 +268,7 @@ def write_figures(out: Path, seq, model, results: Mapping, *, every=None) -> lis
         fig, axes = plt.subplots(len(sites), 2, figsize=(10, 3.8 * len(sites)), squeeze=False)
         for row, site in zip(axes, sites, strict=True):
             plot_site_panels(row, truth, results, site, colors)
-        fig.tight_layout()
+        _shared_legend(fig, axes.ravel())
         paths.append(save_figure(fig, out / "fig_site.png"))
         plt.close(fig)
     return paths
