@@ -37,6 +37,19 @@ def pixel_block_scale(A, rho=None) -> float:
     return s if s > 0 else 1.0
 
 
+_CHUNK = 256
+
+
+def _gram(Aw, A) -> np.ndarray:
+    """``Awᵀ A`` summed over row blocks of 256: OpenBLAS multi-threads one tall product, and
+    on a busy 2-core machine the thread hand-off made it ~10x slower (8.8 vs 0.8 ms at
+    2,300 x 29); blocks this small stay single-threaded."""
+    M = np.zeros((A.shape[1], A.shape[1]))
+    for i in range(0, len(A), _CHUNK):
+        M += Aw[i : i + _CHUNK].T @ A[i : i + _CHUNK]
+    return M
+
+
 def solve_stacked(A, r, rho, C, c, w, *, damping: float) -> tuple[np.ndarray, float]:
     """Solve eq. (9) for q̇ in the weighted least-squares sense.
 
@@ -57,7 +70,7 @@ def solve_stacked(A, r, rho, C, c, w, *, damping: float) -> tuple[np.ndarray, fl
     """
     n = A.shape[1] if len(A) else C.shape[1]
     Aw = A * rho[:, None] if rho is not None else A
-    M = Aw.T @ A
+    M = _gram(Aw, A)
     g = Aw.T @ r
     s = pixel_block_scale(A, rho)
     if len(C):
