@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import geotrack
-from tests.geotrack.conftest import ARM_Q0, render_clip
+from tests.geotrack.conftest import ARM_Q0, FREE_XML, look_at, render_clip
 
 O = geotrack.TrackerOptions
 
@@ -193,3 +193,26 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         res = geotrack.track(frames, arm_camera, arm, truth[0], options=opt)
         assert np.all(np.isfinite(res.qpos)), change
         assert not np.array_equal(res.qpos, ref.qpos), change  # the switch is wired
+
+
+@pytest.mark.parametrize(
+    "dq",
+    [[0.004, 0, 0, 0, 0, 0], [0, 0, 0.004, 0, 0, 0], [0, 0, 0, 0.02, 0, 0], [0, 0, 0, 0, 0, 0.02]],
+    ids=["x", "z", "roll", "yaw"],
+)
+def test_free_root_motion_is_recovered(dq):
+    # only the free root is tracked: a rigid textured body, world-frame translation and
+    # body-frame angular velocity through mj_integratePos
+    body = geotrack.BodyModel.from_xml(FREE_XML, tracked_joints=["root"])
+    q0 = body.model.qpos0.copy()
+    q0[:3] = [0.1, -0.2, 0.9]
+    q0[3:7] = [np.cos(0.15), 0, 0, np.sin(0.15)]
+    q0[11] = -0.5
+    cam = look_at([0.1, -0.9, 1.1], [0.1, -0.2, 0.9], 160, 120)
+    frames = render_clip(body, cam, [q0, body.integrate(q0, dq)])
+    res = geotrack.track(frames, cam, body, q0)
+    got = body.difference(res.qpos[1], q0)
+    # measured worst-component error relative to the motion: x 19 %, z 24 %, roll 7 %,
+    # yaw 8 % (a small box and two thin legs: translation and rotation trade off; the
+    # literal one-step method is much worse here, up to 170 %). Bound 40 %.
+    assert np.abs(got - dq).max() < 0.4 * np.abs(dq).max()
