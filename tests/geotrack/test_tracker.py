@@ -172,6 +172,7 @@ def test_grey_and_float_frames_agree_with_uint8(arm, arm_camera, arm_clip):
     assert np.abs(c.qpos - a.qpos).max() < 0.01  # mean vs BT.601 weights on grey texture
 
 
+@pytest.mark.slow
 def test_each_component_switches_alone(arm, arm_camera, arm_clip):
     frames, truth = arm_clip
     base = O(refresh_min_fraction=0.0)  # on this clip < 2 % new surface appears per frame
