@@ -89,13 +89,24 @@ class ModelRenderer:
         self.body = body
         self.camera = camera
         model = body.model
-        model.vis.quality.offsamples = 4 if multisample else 0  # read when the context is made
-        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), camera.width)
-        model.vis.global_.offheight = max(int(model.vis.global_.offheight), camera.height)
+        # The off-screen buffer's size and samples are read when the context is made; the
+        # model's own settings are restored afterwards.
+        saved = (
+            int(model.vis.quality.offsamples),
+            int(model.vis.global_.offwidth),
+            int(model.vis.global_.offheight),
+        )
+        model.vis.quality.offsamples = 4 if multisample else 0
+        model.vis.global_.offwidth = max(saved[1], camera.width)
+        model.vis.global_.offheight = max(saved[2], camera.height)
         try:
             self._renderer = mujoco.Renderer(model, camera.height, camera.width)
         except Exception as exc:  # the GL backends raise assorted types
             raise gl_context_error(exc) from exc
+        finally:
+            model.vis.quality.offsamples = saved[0]
+            model.vis.global_.offwidth = saved[1]
+            model.vis.global_.offheight = saved[2]
         self._data = mujoco.MjData(model)
         # Geoms of bodies welded to the world (floor, props) carry no motion: never points.
         self._moving_geom = model.body_weldid[model.geom_bodyid] != 0

@@ -46,3 +46,16 @@ def test_erosion_removes_boundary_pixels():
     keep = eroded_labels(labels, 1)
     assert keep.sum() == 4 * 1 * 2  # each 6x3 block keeps its 4x1 interior
     assert np.array_equal(eroded_labels(labels, 0), labels >= 0)
+
+
+def test_gl_context_failure_names_the_backends(arm, arm_camera, monkeypatch):
+    import mujoco
+
+    def broken(*args, **kwargs):
+        raise mujoco.FatalError("gladLoadGL error")
+
+    monkeypatch.setattr(mujoco, "Renderer", broken)
+    offsamples = int(arm.model.vis.quality.offsamples)
+    with pytest.raises(RuntimeError, match="off-screen OpenGL context.*libosmesa6"):
+        ModelRenderer(arm, arm_camera)
+    assert int(arm.model.vis.quality.offsamples) == offsamples  # the model is left as it was
