@@ -543,6 +543,11 @@ def _track(engine: _Engine, q0: np.ndarray, callback) -> TrackResult:
     engine.choose_stride(q)
     template = engine.new_template(0, q)
     n_first = len(template.points)
+    if n_first == 0:
+        raise GeoTrackError(
+            "q0: the body model covers no pixels of the camera at the first pose; check that "
+            "camera and q0 belong to the frames (same world frame, body in view)"
+        )
     diags = [
         FrameDiagnostics(
             0,

@@ -154,6 +154,9 @@ def test_bad_inputs_raise_clear_errors(arm, arm_camera, arm_clip):
         geotrack.track(frames[:2], arm_camera, arm, q0, constraints=cons)
     with pytest.raises(err, match="BodyModel.from_xml"):
         geotrack.track(frames[:2], arm_camera, "arm.xml", q0)
+    away = look_at([0.3, -0.75, 0.3], [0.3, -2.0, 0.3], 160, 120)  # facing away from the arm
+    with pytest.raises(err, match="covers no pixels"):
+        geotrack.track(frames[:2], away, arm, q0)
     with pytest.raises(err, match="iterations must be an int >= 1"):
         O(iterations=0)
     with pytest.raises(err, match="damping must be a number >= 0"):
