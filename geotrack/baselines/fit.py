@@ -10,15 +10,18 @@ where the first-order image motion of a point is ``P_i R J_i q̇`` — ``P_i`` t
 projection Jacobian (``Camera.projection_jacobian``), ``R`` the world-to-camera rotation,
 ``J_i`` the point Jacobian of eq. (3). Each point gives two rows (u and v), built with the
 tracker's own :func:`geotrack.rows.pixel_rows` by passing the rows of ``P_i`` in place of
-``G`` (eq. 4 with the brightness gradient replaced by the flow's unit vectors). The
+``G``: the u row of ``P_i`` is G of eq. (2) with ``(E_X, E_Y) = (1, 0)``, the v row with
+``(0, 1)``, so eq. (4) measures the motion along each image axis. The
 constraint rows (eq. 8, sec. 2.3), their weight normalisation ``s`` (the Frobenius norm of
 the weighted pixel block) and the damping μ are the tracker's (:mod:`geotrack.rows`,
 :mod:`geotrack.fusion`), so a weight means the same as in eq. (9).
 
 Why iterate: flow measures the full 2D displacement (not just its component along the
 gradient as in eq. 1), so the target is fixed and the only error of a single solve is the
-linearisation of the projection and of the joint rotations; re-linearising 2–4 times
-removes it (one solve leaves several percent of a 10°/frame motion).
+linearisation of the projection and of the joint rotations; re-linearising removes it.
+Exact targets on the test arm (largest joint step 0.03 / 0.15 / 0.3 rad): the joint error
+after 1, 2, 4 solves is 8e-4 / 2e-6 / 1e-11, 0.018 / 4e-5 / 6e-11 and 0.067 / 5e-4 / 2e-9
+rad, hence 4 iterations by default (a tolerance stops earlier when the update is tiny).
 
 Robust loss: iteration 0 is plain least squares because its residuals are the motion
 itself (a fast limb would look like an outlier); from iteration 1 on residuals are fit
