@@ -256,13 +256,17 @@ def plot_site_side_view(
     colors=None,
     title=None,
 ):
-    """A constrained site's height z (metres) vs frame, with the constraint plane heights."""
+    """A constrained site's height z (metres) vs frame, with the constraint plane heights
+    (a float, or an array (T,) for a plane that is not horizontal)."""
     colors = colors or method_colors(list(sites_est))
     t = np.arange(len(site_true))
     if height_true is not None:
         ax.axhline(height_true, color="k", lw=0.8, label="true plane")
     for label, h in (heights_est or {}).items():
-        ax.axhline(h, color=colors.get(label, "0.5"), lw=0.8, ls=":", label=f"{label} plane")
+        if np.ndim(h) == 0:
+            ax.axhline(h, color=colors.get(label, "0.5"), lw=0.8, ls=":", label=f"{label} plane")
+        else:  # a tilted plane's height below the true site path
+            ax.plot(t, h, color=colors.get(label, "0.5"), lw=0.8, ls=":", label=f"{label} plane")
     ax.plot(t, site_true[:, 2], color="k", lw=2.5, alpha=0.35, label="truth")
     for name, p in sites_est.items():
         ax.plot(t, p[:, 2], color=colors.get(name), lw=1.1, label=name)

@@ -138,8 +138,9 @@ def plot_site_panels(axes, scene_truth, results: Mapping, site: str, colors) -> 
             for s in _split(best) if best is not None else []:
                 if isinstance(s, Cylinder):
                     est_circles[n] = (s.point[:2], s.radius)
-                elif isinstance(s, Plane):
-                    est_heights[n] = s.offset / s.normal[2]
+                elif isinstance(s, Plane):  # height of the plane below the true path
+                    xy = scene_truth.sites[site][:, :2]
+                    est_heights[n] = (s.offset - xy @ s.normal[:2]) / s.normal[2]
         F.plot_site_top_view(
             axes[0],
             scene_truth.sites[site],
