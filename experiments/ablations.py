@@ -209,7 +209,11 @@ def _rounds(
         )
     table.insert(0, "scene", scene)
     path = write_csv(out / f"rounds_{scene}.csv", table, float_format="%.6g")
-    err_cols = [c for c in table if c.endswith(("_deg", "_mm")) and c != "distance_mm"]
+    err_cols = [
+        c
+        for c in table
+        if c.endswith(("_deg", "_mm")) and c not in ("distance_mm", "max_distance_mm")
+    ]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     first = table[table["site"] == table["site"].iloc[0]]
     for method, g in first.groupby("method", sort=False):

@@ -87,3 +87,42 @@ def test_subsample_strides_frames_truth_and_fps(sequence):
     np.testing.assert_array_equal(sub.qpos, sequence.qpos[::2])
     assert sub.config["stride"] == 2
     assert subsample(sequence, 1) is sequence
+
+
+def test_rounds_ablation_tables_and_plots_the_surface_per_round(sequence, tmp_path, monkeypatch):
+    from experiments import methods as registry
+    from geotrack import Curve, Cylinder, Plane
+
+    def estimating(ctx):
+        n = len(ctx.frames)
+        rounds = tuple(
+            {
+                "site": "grip_r",
+                "round": k,
+                "distance_m": 0.001 / k,
+                "max_distance_m": 0.002,
+                "best": k == 3,
+                "status": "CONVERGED",
+                "surface": Curve(
+                    Cylinder([0.0, 0.5 + 0.01 / k, 0.0], [0.0, 0.0, 1.0], 0.7),
+                    Plane([0.0, 0.0, 1.0], 1.0),
+                ),
+            }
+            for k in (1, 2, 3)
+        )
+        return registry.MethodOutput(
+            sequence.qpos.copy(), np.zeros(n), ("",) * n, np.zeros(n, int), rounds
+        )
+
+    monkeypatch.setattr(ablations, "_render", lambda scene, seed, **kw: sequence)
+    registry.register(registry.Method("oracle-rounds", "test only", estimating))
+    try:
+        path = ablations.run_ablation(
+            "rounds", "synthetic", out=tmp_path, methods=["oracle-rounds"], progress=False
+        )
+    finally:
+        del registry.METHODS["oracle-rounds"]
+    table = pd.read_csv(path)
+    assert list(table["round"]) == [1, 2, 3]
+    np.testing.assert_allclose(table["a_axis_offset_mm"], [10.0, 5.0, 10.0 / 3], rtol=1e-5)  # %.6g
+    assert (tmp_path / "rounds_synthetic.png").stat().st_size > 1000
