@@ -30,8 +30,7 @@ moves — the door's first 20 frames are still), and at the default resolution w
 right arm's joints only, the scene's tracked joints, and every joint of the body →
 ``results/bench/scaling.csv`` and ``scaling.png``.
 
-BLAS threads: run as ``python -m experiments.bench`` the module sets
-``OPENBLAS_NUM_THREADS=1`` (unless already set) before numpy is imported. The solves are
+BLAS threads: the timed runs hold BLAS to one thread (``threadpoolctl``). The solves are
 tiny (n_dofs ≤ 40), and on the shared 2-core machine waking OpenBLAS's thread pool for each
 of them cost ~10 ms under load (measured 2026-12-12: one 4-iteration fit of 5,400 points,
 110 ms with the default pool, 33 ms with one thread). OpenCV keeps its own threads
@@ -39,11 +38,6 @@ of them cost ~10 ms under load (measured 2026-12-12: one 4-iteration fit of 5,40
 """
 
 from __future__ import annotations
-
-import os
-
-if __name__ == "__main__":
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import dataclasses
@@ -56,6 +50,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_info, threadpool_limits
 
 import geotrack
 from experiments.evaluate import frame_table, summary_row, truth_of
@@ -209,7 +204,7 @@ def bench_table(seq, model, methods, results, flow_only) -> pd.DataFrame:
         "width": seq.camera.width,
         "height": seq.camera.height,
         "n_frames": len(seq.frames),
-        "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
+        "blas_threads": _blas_threads(),
         "opencv_threads": cv2.getNumThreads(),
     }
     rows = []
@@ -481,6 +476,11 @@ def _check(args) -> list[str]:
     return names
 
 
+def _blas_threads() -> int:
+    """Threads the BLAS libraries loaded in this process may use (the largest)."""
+    return max((i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"), default=0)
+
+
 def run(args) -> int:
     """Execute parsed arguments; returns the exit code."""
     import sim_scenes
@@ -495,8 +495,8 @@ def run(args) -> int:
     methods = [valid[n] for n in names]
     print(
         f"{args.scene}: {len(seq.frames)} frames {seq.camera.width}x{seq.camera.height}, "
-        f"{model.n_dofs} tracked dofs, {args.repeat} repeats; OPENBLAS_NUM_THREADS="
-        f"{os.environ.get('OPENBLAS_NUM_THREADS')}, OpenCV threads {cv2.getNumThreads()}"
+        f"{model.n_dofs} tracked dofs, {args.repeat} repeats; BLAS threads "
+        f"{_blas_threads()}, OpenCV threads {cv2.getNumThreads()}"
     )
     results = time_methods(seq, model, methods, args.repeat)
     flows = sorted(
@@ -552,7 +552,8 @@ def run(args) -> int:
 
 def main(argv=None) -> int:
     try:
-        return run(parser().parse_args(argv))
+        with threadpool_limits(limits=1, user_api="blas"):
+            return run(parser().parse_args(argv))
     except (UsageError, GeoTrackError) as exc:
         print(f"python -m experiments.bench: error: {exc}", file=sys.stderr)
         return 1

@@ -28,7 +28,7 @@ import numpy as np
 import geotrack
 from geotrack.errors import GeoTrackError
 from geotrack.estimate import estimate_surface
-from geotrack.surfaces import Curve, SiteConstraint, locus_to_dict
+from geotrack.surfaces import Curve, Plane, SiteConstraint, locus_to_dict
 
 __all__ = [
     "MethodContext",
@@ -201,16 +201,21 @@ def site_groups(constraints) -> dict[str, list]:
     return groups
 
 
+def _flat_loci(loci) -> list:
+    """The surfaces of a site's loci, a Curve split into its two surfaces."""
+    flat = []
+    for locus in loci:
+        flat.extend([locus.a, locus.b] if isinstance(locus, Curve) else [locus])
+    return flat
+
+
 def surface_family(loci) -> str:
     """The estimate_surface family whose shape matches a site's true loci.
 
     One Plane → "plane", one Sphere → "sphere", one Cylinder → "cylinder", a Cylinder and
     a Plane (the door handle's arc) or a Curve of them → "circle".
     """
-    flat = []
-    for locus in loci:
-        flat.extend([locus.a, locus.b] if isinstance(locus, Curve) else [locus])
-    kinds = sorted(type(s).__name__ for s in flat)
+    kinds = sorted(type(s).__name__ for s in _flat_loci(loci))
     families = {
         ("Plane",): "plane",
         ("Sphere",): "sphere",
@@ -251,8 +256,11 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     weight that leaves the image evidence a say, so the trajectory-to-surface distance
     can tell good surfaces from bad), times ``ctx.weight_scale``. Sites on the same true
     locus (the skier's four ski points on one slope) share one estimated surface, fitted to
-    the union of their trajectories; the family (plane, circle, ...) is the only thing taken
-    from the constraint description, the start is a gradient-only run. Several such groups
+    the union of their trajectories; the family (plane, circle, ...) is what is taken
+    from the constraint description, plus, for a circle, the normal of its plane: the door's
+    description is "the horizontal plane at the handle's height" (paper, sec. 4.2), so the
+    circle is known to be horizontal while its centre, radius and height are estimated. The
+    start is a gradient-only run. Several such groups
     are estimated one after the other, each with the surfaces estimated before as known
     constraints; the last group's final track is
     the method's result. The time per frame is the total over all runs / T.
@@ -271,6 +279,11 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
         sites = tuple(site for site, _ in members)
         loci = [c.surface for c in members[0][1]]
         weight = _ESTIMATE_WEIGHT * ctx.weight_scale
+        family = surface_family(loci)
+        direction = None
+        if family == "circle":
+            plane = next(locus for locus in _flat_loci(loci) if isinstance(locus, Plane))
+            direction = plane.normal
         callback = None if ctx.callback is None else (lambda run, i: ctx.callback(i, run))
         est = estimate_surface(
             ctx.frames,
@@ -278,7 +291,8 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             ctx.model,
             ctx.q0,
             site=sites if len(sites) > 1 else sites[0],
-            family=surface_family(loci),
+            family=family,
+            direction=direction,
             weight=weight,
             options=options,
             constraints=known,

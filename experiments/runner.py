@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 import geotrack
@@ -91,7 +92,10 @@ def _run_one(ctx_args: dict, method, total: int, position: int, progress: bool) 
         bar.refresh()
 
     try:
-        return method.fn(MethodContext(callback=callback, **ctx_args))
+        # The solves are tiny (<= 40 unknowns): waking the BLAS thread pool for each one
+        # cost ~10 ms a solve on the 2-core machine (experiments/bench.py docstring).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return method.fn(MethodContext(callback=callback, **ctx_args))
     finally:
         bar.close()
 
