@@ -226,6 +226,7 @@ def estimate_surface(
     loss: str = "soft_l1",
     f_scale: float = 0.01,
     callback: Callable[[int, int], None] | None = None,
+    anchor_first: bool = True,
 ) -> SurfaceEstimate:
     """Estimate a constraint surface and the motion together (sec. 3).
 
@@ -273,6 +274,11 @@ def estimate_surface(
     callback : callable, optional
         ``callback(run, frame_index)`` after every tracked frame; ``run`` is 0 for the
         start run and k ≥ 1 for the k-th constrained run.
+    anchor_first : bool
+        The first pose ``q0`` is known, so every fit also passes through the sites' frame-0
+        positions, weighted as much as the whole tracked trajectory. Without it a surface
+        fitted to a drifting start run can miss the hand's known first position, and the
+        constraint then pulls the hand off it in frame 1.
 
     Returns
     -------
@@ -304,6 +310,7 @@ def estimate_surface(
         loss=loss,
         f_scale=f_scale,
         callback=callback,
+        anchor_first=anchor_first,
     )
 
 
@@ -327,11 +334,20 @@ def _estimate(
     loss,
     f_scale,
     callback,
+    anchor_first=True,
 ) -> SurfaceEstimate:
     """:func:`estimate_surface` with the tracking function passed in."""
     sites = _sites(site, model)
-    fit = _fitter(family, direction, loss, f_scale)
+    fit_points = _fitter(family, direction, loss, f_scale)
     q0 = model.check_qpos(q0, "q0")
+    anchor = _trajectory(q0[None], model, sites) if anchor_first else np.empty((0, 3))
+
+    def fit(points):
+        # The first pose is known exactly, so the surface passes through the sites' frame-0
+        # positions: they count as much as the whole tracked trajectory in every fit.
+        repeats = max(1, len(points) // max(1, len(anchor)))
+        return fit_points(np.concatenate([points, np.repeat(anchor, repeats, axis=0)]))
+
     if isinstance(max_rounds, bool) or not isinstance(max_rounds, int | np.integer):
         raise GeoTrackError(f"max_rounds must be an integer >= 1; got {max_rounds!r}")
     if max_rounds < 1:

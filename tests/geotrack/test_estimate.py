@@ -225,7 +225,27 @@ def test_key_poses_start():
     assert all(len(c) == 1 for c in fake.calls)  # no gradient-only run
     assert _angle_deg(est.surface.normal, TRUE_PLANE.normal) < _tilt_bound_deg(truth)
     with pytest.raises(DegenerateFitError, match="key_poses: .*at least 3 points; got 2"):
+        _run(fake, body, site="foot", family="plane", key_poses=truth[:2], anchor_first=False)
+    # the first pose's site position is one more point, but frame 0 is key pose 0 here
+    with pytest.raises(DegenerateFitError, match="key_poses: .*collinear or coincident"):
         _run(fake, body, site="foot", family="plane", key_poses=truth[:2])
+
+
+def test_fits_pass_through_the_known_first_position():
+    body = PointBody({"foot": [0, 0, 0]})
+    truth = _on_plane(TRUE_PLANE)
+    biased = truth.copy()
+    biased[1:, 2] += 0.05  # a start run whose trajectory sits 5 cm off the plane after frame 0
+    fake = FakeTracker(body, biased)
+    first = body.site_positions(truth[0], ["foot"])
+    est = _run(fake, body, site="foot", family="plane", direction=TRUE_PLANE.normal)
+    free = _run(
+        fake, body, site="foot", family="plane", direction=TRUE_PLANE.normal, anchor_first=False
+    )
+    # the anchor counts as much as the whole trajectory: the offset error is about halved
+    assert abs(est.rounds[0].surface.signed_distance(first)[0]) < 0.6 * abs(
+        free.rounds[0].surface.signed_distance(first)[0]
+    )
 
 
 def test_a_site_that_does_not_move_is_degenerate(caplog):
