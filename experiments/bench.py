@@ -53,6 +53,7 @@ import pandas as pd
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import geotrack
+from experiments.cli import Parser, UsageError, positive_int
 from experiments.evaluate import frame_table, summary_row, truth_of
 from experiments.io import save_figure, write_csv
 from experiments.methods import MethodOutput
@@ -400,40 +401,21 @@ def _format(df: pd.DataFrame) -> str:
 
 
 # -- command line ------------------------------------------------------------------------
-class UsageError(Exception):
-    """A bad command line: main() prints it and returns 1."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(message)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog="python -m experiments.bench",
         description="Time and score geotrack against flow-then-fit baselines.",
     )
     p.add_argument("--scene", default="door", help="scene name (default door)")
     p.add_argument(
         "--frames",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="frames to track (default: the scene's full length)",
     )
-    p.add_argument("--repeat", type=_positive_int, default=3, help="repeats (default 3)")
-    p.add_argument("--width", type=_positive_int, default=None, help="image width, px")
-    p.add_argument("--height", type=_positive_int, default=None, help="image height, px")
+    p.add_argument("--repeat", type=positive_int, default=3, help="repeats (default 3)")
+    p.add_argument("--width", type=positive_int, default=None, help="image width, px")
+    p.add_argument("--height", type=positive_int, default=None, help="image height, px")
     p.add_argument("--seed", type=int, default=0, help="render seed (default 0)")
     p.add_argument(
         "--methods",
@@ -445,7 +427,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--no-scaling", action="store_true", help="skip the scaling study")
     p.add_argument(
         "--scaling-frames",
-        type=_positive_int,
+        type=positive_int,
         default=20,
         help="frames per scaling measurement (default 20)",
     )

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 import geotrack
 from experiments import report
+from experiments.cli import Parser, UsageError, nonneg_float, nonneg_int, positive_int
 from experiments.io import write_json
 from experiments.methods import METHODS, get_methods
 from experiments.runner import MethodResult, evaluate_sequence
@@ -246,47 +246,8 @@ def run_scene(
 # -- command line ------------------------------------------------------------------------
 
 
-class UsageError(Exception):
-    """A bad command line; main() prints it on one line and returns 1."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        raise UsageError(message)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not (np.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
-
-
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog="python -m experiments.run",
         description="Render a scene, track it with every method, write results/<scene>/; "
         "or run an ablation: ablate {" + ",".join(ABLATIONS) + "} SCENE.",
@@ -299,22 +260,22 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--frames",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="number of frames (default: the scene's full length)",
     )
-    p.add_argument("--seed", type=_nonneg_int, default=0, help="render seed (default 0)")
+    p.add_argument("--seed", type=nonneg_int, default=0, help="render seed (default 0)")
     p.add_argument(
         "--seeds",
-        type=_positive_int,
+        type=positive_int,
         default=3,
         help="ablations: seeds per noisy setting (default 3)",
     )
-    p.add_argument("--width", type=_positive_int, default=None, help="image width, px")
-    p.add_argument("--height", type=_positive_int, default=None, help="image height, px")
+    p.add_argument("--width", type=positive_int, default=None, help="image width, px")
+    p.add_argument("--height", type=positive_int, default=None, help="image height, px")
     p.add_argument(
         "--noise",
-        type=_nonneg_float,
+        type=nonneg_float,
         default=0.0,
         help="image noise std, grey levels of 255 (default 0)",
     )
@@ -329,10 +290,10 @@ def parser() -> argparse.ArgumentParser:
         default=None,
         help="output directory (default results/<scene> or results/ablations)",
     )
-    p.add_argument("--jobs", type=_positive_int, default=1, help="parallel processes")
+    p.add_argument("--jobs", type=positive_int, default=1, help="parallel processes")
     p.add_argument(
         "--lost-mm",
-        type=_nonneg_float,
+        type=nonneg_float,
         default=None,
         help="lost-track threshold on MPJPE, mm (default 100)",
     )
