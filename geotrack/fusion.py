@@ -15,9 +15,14 @@ block (= RMS pixel-row norm × √n_pixels). ``AᵀA`` grows like the number of 
 scale; in the FINDINGS prototype (3,500 pixels, s ≈ 140) that is an absolute weight ≈ 140
 there, where w_abs ≈ 100 held the palm < 1 mm — so w ≈ 0.5–1 is the useful range.
 
-Damping (Tikhonov / Levenberg): ``μ = damping · tr(M) / n`` with M the normal matrix, so
-unobservable directions (a hidden limb without constraints) get a zero update instead of a
-singular solve.
+Damping (Tikhonov / Levenberg): ``μ = damping · tr(AᵀρA + s² CᵀC) / n``, the trace of the
+normal matrix at unit constraint weights, so unobservable directions (a hidden limb without
+constraints) get a zero update instead of a singular solve. The weights are left out of μ
+on purpose: with ``tr(M)`` of the weighted matrix μ grew like w², and at w ≥ 30 it froze
+every joint — the skier stayed at its first pose (weights ablation, 2026-12-12: MPJPE
+2.37 m at w = 1e4). The constraint rows do stay in μ: with the pixel block alone (μ about
+30× smaller on the ski) the 40-frame ski clip at 320×240 lost the skier (MPJPE 89.6 vs
+22.5 mm), so at w = 1 this is exactly the damping the tracker was measured with.
 """
 
 from __future__ import annotations
@@ -73,11 +78,12 @@ def solve_stacked(A, r, rho, C, c, w, *, damping: float) -> tuple[np.ndarray, fl
     M = _gram(Aw, A)
     g = Aw.T @ r
     s = pixel_block_scale(A, rho)
+    tr = np.trace(M)
     if len(C):
         Cw = C * ((w * s) ** 2)[:, None]
         M = M + Cw.T @ C
         g = g + Cw.T @ c
-    tr = np.trace(M)
+        tr += s**2 * np.einsum("ij,ij->", C, C)
     mu = damping * tr / n if tr > 0 else 1.0
     M = M + mu * np.eye(n)
     try:

@@ -183,3 +183,15 @@ def test_central_differences_and_pyramid_sampling(arm, cam):
     np.testing.assert_allclose(c1.project_camera(p), cam.project_camera(p) / 2)
     assert (c1.width, c1.height) == (80, 60)
     _ = ARM_Q0
+
+
+def test_a_strong_constraint_does_not_damp_the_free_directions():
+    # damping scales with the pixel block, not with w²: at w = 1e4 the directions the
+    # constraint leaves free are still solved from the pixels (the old trace-of-everything
+    # damping froze them: the skier stayed at its first pose for w >= 30)
+    rng = np.random.default_rng(1234)
+    A = rng.normal(size=(500, 4))
+    dq = np.array([0.01, -0.02, 0.03, 0.005])
+    C = np.array([[1.0, 0.0, 0.0, 0.0]])
+    got, _ = solve_stacked(A, A @ dq, None, C, C @ dq, np.array([1e4]), damping=1e-4)
+    np.testing.assert_allclose(got, dq, rtol=1e-3, atol=1e-7)
