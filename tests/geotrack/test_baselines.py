@@ -107,9 +107,11 @@ def test_constraint_holds_the_site_against_the_flow(arm, arm_camera, arm_points)
         cons = (SiteConstraint("palm", plane, w),)
         fit = fit_to_targets(arm, arm_camera, ARM_Q0, points, targets, cons)
         off[w] = abs(plane.signed_distance(arm.site_positions(fit.qpos, ["palm"]))[0])
-    # measured: w = 1 leaves 24 % of the motion off the plane, w = 10 leaves 1.0 %
-    assert off[10.0] < 0.02 * moved
-    assert off[10.0] < 0.1 * off[1.0] < 0.05 * moved
+    # measured 2026-12-12 with the damping taken at unit weights (geotrack/fusion.py): w = 1
+    # leaves 24.2 % of the motion off the plane, w = 10 leaves 2.7 % (1.0 % before, when the
+    # damping grew like w² and also shrank the motion off the plane); bars ~1.5x measured
+    assert off[10.0] < 0.04 * moved
+    assert off[10.0] < 0.15 * off[1.0] < 0.05 * moved
 
 
 def test_consistent_constraint_does_not_bias_the_fit(arm, arm_camera, arm_points):
