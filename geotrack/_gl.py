@@ -29,6 +29,7 @@ def select_backend() -> str:
     """
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
     if chosen:
+        _match_pyopengl(chosen)
         return chosen
     if "mujoco" in sys.modules:
         # too late: mujoco has already bound its (on-screen GLFW) backend
@@ -37,11 +38,18 @@ def select_backend() -> str:
         chosen = "egl"
     elif ctypes.util.find_library("OSMesa"):
         chosen = "osmesa"
-        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
     else:
         chosen = "egl"  # fails at context creation with gl_context_error's message
     os.environ["MUJOCO_GL"] = chosen
+    _match_pyopengl(chosen)
     return chosen
+
+
+def _match_pyopengl(backend: str) -> None:
+    """MuJoCo's EGL/OSMesa contexts need PyOpenGL on the same platform; a value inherited
+    from a parent process that used the other backend would make context creation fail."""
+    if backend in ("egl", "osmesa") and "OpenGL" not in sys.modules:
+        os.environ["PYOPENGL_PLATFORM"] = backend
 
 
 def gl_context_error(cause: BaseException) -> RuntimeError:
