@@ -260,10 +260,11 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     from the constraint description, plus, for a circle, the normal of its plane: the door's
     description is "the horizontal plane at the handle's height" (paper, sec. 4.2), so the
     circle is known to be horizontal while its centre, radius and height are estimated. The
-    start is a gradient-only run. Several such groups
-    are estimated one after the other, each with the surfaces estimated before as known
-    constraints; the last group's final track is
-    the method's result. The time per frame is the total over all runs / T.
+    start is a gradient-only run. Several such groups are estimated one after the other,
+    each with the surfaces estimated before as known constraints. The method's result is
+    one more track with every estimated surface at the scene's own weights (as
+    "constrained" uses), so the two methods differ only in the surfaces. The time per frame
+    is the total over all runs / T.
     """
     groups: dict[str, list] = {}
     for site, cons in site_groups(ctx.constraints).items():
@@ -314,6 +315,22 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             known = known + tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
         result = est.track
         notes.append(f"{'+'.join(sites)}: {est.status.name} ({est.message})")
+    if known:
+        # The final track uses the estimated surfaces at the scene's own weights, so that
+        # "estimated" differs from "constrained" only in the surfaces (section 3 estimates
+        # with the lower weight that lets the images disagree with a wrong surface).
+        scene_weight = {c.site: c.weight * ctx.weight_scale for c in ctx.constraints}
+        final = tuple(SiteConstraint(c.site, c.surface, scene_weight[c.site]) for c in known)
+        final_run = len(rounds) + len(groups)  # the progress bar's run label
+        result = geotrack.track(
+            ctx.frames,
+            ctx.camera,
+            ctx.model,
+            ctx.q0,
+            constraints=final,
+            options=options,
+            callback=None if ctx.callback is None else (lambda i: ctx.callback(i, final_run)),
+        )
     out = dataclasses.replace(_from_track(result, rounds), note="; ".join(notes))
     total = time.perf_counter() - t0
     return dataclasses.replace(out, seconds=np.full(len(out.qpos), total / len(out.qpos)))
