@@ -13,6 +13,7 @@ environment, exposing
 from __future__ import annotations
 
 import json
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +22,8 @@ from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
 from sim_scenes import _render, body
 from sim_scenes.sequence import Sequence
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["Motion", "render_motion_impl", "check_qpos"]
 
@@ -84,6 +87,12 @@ def render_motion_impl(
     """Render ``motion`` into a Sequence (see sim_scenes.render_motion for the arguments)."""
     if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
         raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
+    if 0 < noise_sigma < 0.5:
+        _log.warning(
+            "noise_sigma=%g grey levels mostly rounds away in uint8 frames; it is in grey "
+            "levels of 255 (e.g. 5 for about 2 %% of the range), not a fraction",
+            noise_sigma,
+        )
     if not (np.isfinite(fps) and fps > 0):
         raise GeoTrackError(f"fps must be > 0; got {fps!r}")
     scene_root = body.parse(motion.scene_xml, "scene_xml")

@@ -93,6 +93,13 @@ def test_noise_is_seeded_with_the_requested_sigma():
     assert abs(diff.std() - np.hypot(4.0, np.sqrt(1 / 12))) < 0.2
 
 
+def test_a_fractional_noise_sigma_is_warned_about(caplog):
+    # 0.02 meant as "2 %" is 0.02 grey levels: it rounds away in uint8 frames
+    with caplog.at_level("WARNING", logger="sim_scenes._scene"):
+        sim_scenes.render_motion(USER_XML, _qpos(2), _camera(), shading=False, noise_sigma=0.02)
+    assert "grey levels of 255" in caplog.text
+
+
 def test_body_xml_merged_with_environment_joint():
     env = """
     <mujoco model="room">
