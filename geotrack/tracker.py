@@ -441,12 +441,24 @@ class _Engine:
         return q, iterations, residual, n_used, status
 
     def constraint_distance(self, q) -> float:
-        if not self.constraints:
-            return float("nan")
-        p = self.body.site_positions(q, [c.site for c in self.constraints])
-        return float(
-            max(c.surface.distance(p[i : i + 1])[0] for i, c in enumerate(self.constraints))
-        )
+        return constraint_distance(self.body, q, self.constraints)
+
+
+def constraint_distance(body: BodyModel, q, constraints) -> float:
+    """Largest distance of a constrained site from its locus at pose ``q``, metres (NaN
+    without constraints): ``FrameDiagnostics.constraint_distance_m``."""
+    if not constraints:
+        return float("nan")
+    p = body.site_positions(q, [c.site for c in constraints])
+    return float(max(c.surface.distance(p[i : i + 1])[0] for i, c in enumerate(constraints)))
+
+
+def track_result(qs: np.ndarray, diags) -> TrackResult:
+    """A TrackResult with the overall status: LOST if the last frame is not OK, DEGRADED if
+    any frame is not OK, else OK."""
+    bad = [d.status is not FrameStatus.OK for d in diags]
+    overall = TrackStatus.LOST if bad[-1] else TrackStatus.DEGRADED if any(bad) else TrackStatus.OK
+    return TrackResult(qs, tuple(diags), overall)
 
 
 def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
@@ -581,6 +593,4 @@ def _track(engine: _Engine, q0: np.ndarray, callback) -> TrackResult:
         )
         if callback is not None:
             callback(t)
-    bad = [d.status is not FrameStatus.OK for d in diags]
-    overall = TrackStatus.LOST if bad[-1] else TrackStatus.DEGRADED if any(bad) else TrackStatus.OK
-    return TrackResult(qs, tuple(diags), overall)
+    return track_result(qs, diags)

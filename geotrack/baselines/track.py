@@ -41,9 +41,10 @@ from geotrack.tracker import (
     FrameDiagnostics,
     FrameStatus,
     TrackResult,
-    TrackStatus,
     _check_constraints,
     _check_frames,
+    constraint_distance,
+    track_result,
 )
 from geotrack.visibility import ModelPoints, ModelRenderer
 
@@ -203,14 +204,6 @@ def _validate(frames, camera, model, q0, constraints, options, cls):
     return frames, q0, _check_constraints(constraints, model), options
 
 
-def _constraint_distance(model: BodyModel, q, constraints) -> float:
-    """Largest distance of a constrained site from its locus, metres (NaN without)."""
-    if not constraints:
-        return float("nan")
-    p = model.site_positions(q, [c.site for c in constraints])
-    return float(max(c.surface.distance(p[i : i + 1])[0] for i, c in enumerate(constraints)))
-
-
 def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray, FrameStatus]:
     """The frame's pose and status from a fit (the tracker's FrameStatus rules)."""
     if not fit.ok:
@@ -224,12 +217,6 @@ def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray,
 
 def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
-
-
-def _finish(qs, diags) -> TrackResult:
-    bad = [d.status is not FrameStatus.OK for d in diags]
-    overall = TrackStatus.LOST if bad[-1] else TrackStatus.DEGRADED if any(bad) else TrackStatus.OK
-    return TrackResult(qs, tuple(diags), overall)
 
 
 def track_flow(
@@ -287,7 +274,7 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
             0,
             0.0,
             n_first,
-            _constraint_distance(model, qs[0], constraints),
+            constraint_distance(model, qs[0], constraints),
             FrameStatus.OK,
             time.perf_counter() - start,
             0.0,
@@ -316,7 +303,7 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
                 fit.iterations,
                 _rms(fit.residuals_px),
                 len(points),
-                _constraint_distance(model, qs[t], constraints),
+                constraint_distance(model, qs[t], constraints),
                 status,
                 time.perf_counter() - start,
                 flow_seconds,
@@ -325,7 +312,7 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
         gray_prev = gray
         if callback is not None:
             callback(t)
-    return _finish(qs, diags)
+    return track_result(qs, diags)
 
 
 def track_klt(
@@ -428,7 +415,7 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
             0,
             0.0,
             n_first,
-            _constraint_distance(model, qs[0], constraints),
+            constraint_distance(model, qs[0], constraints),
             FrameStatus.OK,
             time.perf_counter() - start,
             detect_seconds,
@@ -461,7 +448,7 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
                 fit.iterations,
                 residual,
                 n_fit,
-                _constraint_distance(model, qs[t], constraints),
+                constraint_distance(model, qs[t], constraints),
                 status,
                 time.perf_counter() - start,
                 flow_seconds,
@@ -470,7 +457,7 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
         gray_prev = gray
         if callback is not None:
             callback(t)
-    return _finish(qs, diags)
+    return track_result(qs, diags)
 
 
 BASELINES: dict[str, Callable[..., TrackResult]] = {
