@@ -85,7 +85,7 @@ def test_ski_contacts_stay_on_the_slope(ski):
     dist = slope.distance(np.concatenate([body.site_positions(q, sites) for q in held.qpos]))
     mp_free = _mpjpe_mm(body, free.qpos, ski.qpos)
     mp_held = _mpjpe_mm(body, held.qpos, ski.qpos)
-    # measured (python /tmp/trk_eng/short.py ski 30 640 1): contact sites ≤ 0.19 mm from
+    # measured (these computations on this clip, 2026-12-12): contact sites ≤ 0.19 mm from
     # the slope; MPJPE 21.1 mm gradient-only vs 14.3 mm constrained (ratio 0.68).
     # Bounds: 2 mm (the project's target) and ratio 0.85.
     assert dist.max() < 2e-3
