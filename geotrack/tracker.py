@@ -149,6 +149,12 @@ class TrackerOptions:
                 raise GeoTrackError(f"TrackerOptions.{f.name} must be a number >= 0; got {v!r}")
 
     @classmethod
+    def legacy(cls, **changes) -> TrackerOptions:
+        """The default tracker as first landed (fixed model-attached reference, joint
+        limits clipped after each update): kept so that ablations can compare against it."""
+        return cls(**changes)
+
+    @classmethod
     def paper(cls, **changes) -> TrackerOptions:
         """The literal method: one solve of eq. (9) per frame, E_t from consecutive frames
         at the estimated pose, no pyramid, no reference, σ = 2 pre-smoothing."""
