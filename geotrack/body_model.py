@@ -92,6 +92,13 @@ class BodyModel:
         self._limit_adr = np.array([a for a, _, _ in lim], dtype=int)
         self._limit_lo = np.array([lo for _, lo, _ in lim], dtype=float)
         self._limit_hi = np.array([hi for _, _, hi in lim], dtype=float)
+        # The same limits as bounds on the tracked velocity coordinates (hinge and slide
+        # joints have one qpos and one dof each).
+        dof_of = {int(model.jnt_qposadr[j]): int(model.jnt_dofadr[j]) for j in range(model.njnt)}
+        col = {int(d): i for i, d in enumerate(self.dof_indices)}
+        pairs = [(i, col[dof_of[a]]) for i, a in enumerate(self._limit_adr) if dof_of[a] in col]
+        self._bound_limit = np.array([i for i, _ in pairs], dtype=int)
+        self._bound_col = np.array([c for _, c in pairs], dtype=int)
         self._jacp = np.zeros((model.nbody, 3, self.nv))
         self._jacr = np.zeros((model.nbody, 3, self.nv))
 
@@ -247,6 +254,18 @@ class BodyModel:
         q = np.array(qpos, dtype=float)
         mujoco.mj_integratePos(self.model, q, full, 1.0)
         return self.clip(q)
+
+    def step_bounds(self, qpos) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds ``(lower, upper)``, each (n_dofs,), on a step ``dq`` from ``qpos`` that keep
+        every limited tracked hinge and slide joint inside its range (−inf / inf for free
+        coordinates); a joint outside its range may step back towards it."""
+        lo = np.full(self.n_dofs, -np.inf)
+        hi = np.full(self.n_dofs, np.inf)
+        if len(self._bound_col):
+            q = np.asarray(qpos, float)[self._limit_adr[self._bound_limit]]
+            lo[self._bound_col] = np.minimum(self._limit_lo[self._bound_limit] - q, 0.0)
+            hi[self._bound_col] = np.maximum(self._limit_hi[self._bound_limit] - q, 0.0)
+        return lo, hi
 
     def clip(self, qpos) -> np.ndarray:
         """``qpos`` with limited hinge and slide joints clipped to their range."""

@@ -29,8 +29,15 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+import scipy.optimize
 
-__all__ = ["pixel_block_scale", "solve_stacked"]
+__all__ = [
+    "pixel_block_scale",
+    "normal_equations",
+    "stack_constraints",
+    "solve_stacked",
+    "bounded_solve",
+]
 
 
 def pixel_block_scale(A, rho=None) -> float:
@@ -55,7 +62,31 @@ def _gram(Aw, A) -> np.ndarray:
     return M
 
 
-def solve_stacked(A, r, rho, C, c, w, *, damping: float) -> tuple[np.ndarray, float]:
+def normal_equations(A, r, rho=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """The pixel block's normal equations ``(AᵀρA, Aᵀρr)`` and its scale ``s``."""
+    Aw = A * rho[:, None] if rho is not None else A
+    return _gram(Aw, A), Aw.T @ r, pixel_block_scale(A, rho)
+
+
+def stack_constraints(M, g, s, C, c, w, *, damping: float):
+    """Add the weighted constraint rows and the damping to the pixel normal equations.
+
+    Returns ``(M + s² Cᵀ W² C + μ I, g + s² Cᵀ W² c, μ)`` with μ as in the module docstring.
+    """
+    n = M.shape[0]
+    tr = np.trace(M)
+    if len(C):
+        Cw = C * ((w * s) ** 2)[:, None]
+        M = M + Cw.T @ C
+        g = g + Cw.T @ c
+        tr += s**2 * np.einsum("ij,ij->", C, C)
+    mu = damping * tr / n if tr > 0 else 1.0
+    return M + mu * np.eye(n), g, mu
+
+
+def solve_stacked(
+    A, r, rho, C, c, w, *, damping: float, lower=None, upper=None
+) -> tuple[np.ndarray, float]:
     """Solve eq. (9) for q̇ in the weighted least-squares sense.
 
     Parameters
@@ -67,27 +98,44 @@ def solve_stacked(A, r, rho, C, c, w, *, damping: float) -> tuple[np.ndarray, fl
     c : ndarray of shape (m,), metres, ``d − nᵀ p``
     w : ndarray of shape (m,), constraint weights relative to the pixel block
     damping : float, relative Tikhonov damping (see module docstring)
+    lower, upper : ndarray of shape (n,), optional
+        Bounds on q̇ (−inf / inf where a coordinate is free), e.g. the distance of each
+        joint from its limits. The bounded problem is solved exactly (see
+        :func:`bounded_solve`), so constraint rows and limits hold together.
 
     Returns
     -------
     dq : ndarray of shape (n,)
     scale : float, the pixel-block scale ``s`` used for the constraint rows
     """
-    n = A.shape[1] if len(A) else C.shape[1]
-    Aw = A * rho[:, None] if rho is not None else A
-    M = _gram(Aw, A)
-    g = Aw.T @ r
-    s = pixel_block_scale(A, rho)
-    tr = np.trace(M)
-    if len(C):
-        Cw = C * ((w * s) ** 2)[:, None]
-        M = M + Cw.T @ C
-        g = g + Cw.T @ c
-        tr += s**2 * np.einsum("ij,ij->", C, C)
-    mu = damping * tr / n if tr > 0 else 1.0
-    M = M + mu * np.eye(n)
+    if len(A) == 0:
+        A, r = np.zeros((0, C.shape[1])), np.zeros(0)
+        rho = None
+    M, g, s = normal_equations(A, r, rho)
+    M, g, _ = stack_constraints(M, g, s, C, c, w, damping=damping)
+    return bounded_solve(M, g, lower, upper), s
+
+
+def bounded_solve(M, g, lower=None, upper=None) -> np.ndarray:
+    """``argmin ½ xᵀ M x − gᵀ x`` subject to ``lower ≤ x ≤ upper``, M symmetric positive
+    definite (n, n); NaN where M is not (or holds NaN/inf).
+
+    The unbounded minimiser ``M⁻¹ g`` is returned when it lies inside the box. Otherwise,
+    with ``M = L Lᵀ``, the problem is the bounded linear least-squares problem
+    ``min |Lᵀ x − L⁻¹ g|²``, solved by ``scipy.optimize.lsq_linear`` (BVLS, exact for
+    this size).
+    """
+    n = len(g)
     try:
-        dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M), g)
+        factor = scipy.linalg.cho_factor(M, lower=True)
+        x = scipy.linalg.cho_solve(factor, g)
     except (np.linalg.LinAlgError, ValueError):  # not positive definite, or NaN/inf inside
-        dq = np.full(n, np.nan)
-    return dq, s
+        return np.full(n, np.nan)
+    lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, float)
+    hi = np.full(n, np.inf) if upper is None else np.asarray(upper, float)
+    if np.all(x >= lo) and np.all(x <= hi):
+        return x
+    L = np.tril(factor[0])
+    b = scipy.linalg.solve_triangular(L, g, lower=True)
+    res = scipy.optimize.lsq_linear(L.T, b, bounds=(lo, hi), method="bvls")
+    return np.clip(res.x, lo, hi)

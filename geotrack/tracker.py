@@ -1,21 +1,32 @@
 """The tracking loop: eq. (9) solved frame by frame, literally or as Gauss–Newton alignment.
 
-One engine, two presets (:class:`TrackerOptions`):
+One engine, three presets (:class:`TrackerOptions`):
 
 - ``TrackerOptions.paper()`` — the paper's method: at the pose estimated for frame t, the
   model pixels of frame t give one row ``Gᵀ R J`` each with right-hand side ``−E_t``,
   ``E_t = E_{t+1} − E_t`` at the same pixels and E_X, E_Y of frame t + 1 there
-  (eqs. 1–4); the constraint rows (eq. 8) are
-  stacked under them (eq. 9) and one linear least-squares solve gives q̇; the pose is
-  updated by q̇. No pyramid, no reference, σ = 2 pre-smoothing.
-- ``TrackerOptions()`` — the robust default (FINDINGS.md): the same rows, but iterated as
-  Gauss–Newton direct alignment (re-linearised at the updated pose, the current image
-  resampled at the predicted projections) on a coarse-to-fine pyramid, against a reference
-  that does not drift — intensities attached to model surface points in the first frame,
-  extended where new surface comes into view — with a per-body brightness gain/offset and
-  Huber IRLS weights. Divergence (NaN, exploding update, collapsing point count) is
-  reported per frame as a :class:`FrameStatus` and a logging warning; the pose then falls
-  back to the prediction instead of returning garbage.
+  (eqs. 1–4); the constraint rows (eq. 8) are stacked under them (eq. 9) and one linear
+  least-squares solve gives q̇; the pose is updated by q̇. No pyramid, no reference,
+  σ = 2 pre-smoothing.
+- ``TrackerOptions()`` — the robust default: the same rows, iterated as Gauss–Newton
+  direct alignment (re-linearised at the updated pose, the current image resampled at the
+  predicted projections) on a coarse-to-fine pyramid, against **per-body key frames**
+  (below), with a per-body brightness gain/offset, Huber IRLS weights, and the joint
+  limits as bounds inside every solve.
+- ``TrackerOptions.legacy()`` — the default as first landed (one reference from frame 0
+  extended where new surface comes into view, joint limits clipped after each update).
+
+Reference: each body's model points carry the brightness they had in that body's key
+frame. A body is re-keyed — its points and intensities taken anew from the current frame
+at the estimated pose — when it has turned more than ``rekey_rotation_deg`` since its key
+frame (its appearance changes with the view and the light: foreshortening, shading, new
+surface), or when its key points cover less than ``rekey_coverage`` of its visible pixels,
+and only on frames whose status is OK (a lost body keeps the key it can be recovered
+with). Between re-keys nothing drifts; aligning to the previous frame (``reference=False``)
+re-keys every body every frame and drifts; a key that is never renewed goes stale.
+
+Status: every frame gets a :class:`FrameStatus` from what the tracker sees, by the rule in
+:func:`frame_status` (``FrameDiagnostics.issues`` says why).
 
 The tracker sees only the frames, the camera, the body model, the first pose and the
 constraint description.
@@ -25,16 +36,18 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields
 
 import numpy as np
+import scipy.linalg
 
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
-from geotrack.fusion import solve_stacked
+from geotrack.fusion import bounded_solve, normal_equations, stack_constraints
 from geotrack.gradients import (
     brightness,
     inside,
@@ -46,15 +59,26 @@ from geotrack.gradients import (
 )
 from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
 from geotrack.surfaces import SiteConstraint
-from geotrack.visibility import ModelPoints, ModelRenderer, stride_camera
+from geotrack.validation import (
+    check_camera,
+    check_constraints,
+    check_frame,
+    check_frames,
+    check_model,
+)
+from geotrack.visibility import ModelPoints, ModelRenderer, eroded_labels, stride_camera
 
 __all__ = [
     "TrackerOptions",
     "FrameStatus",
     "TrackStatus",
+    "ISSUES",
     "FrameDiagnostics",
+    "FrameResult",
     "TrackResult",
+    "Tracker",
     "track",
+    "frame_status",
 ]
 
 log = logging.getLogger("geotrack")
@@ -71,13 +95,19 @@ class TrackerOptions:
     pyramid_levels : int
         Coarse-to-fine levels (1 = full resolution only).
     reference : bool
-        Align to intensities attached to the model in the first frame (no drift). False:
-        align frame t to frame t − 1 at the pose estimated there (the paper's E_t).
+        Align to intensities attached to the model (per-body key frames, see the module
+        docstring). False: align frame t to frame t − 1 at the pose estimated there (the
+        paper's E_t).
+    rekey_rotation_deg : float
+        Re-key a body when it has turned more than this since its key frame (inf: never).
+    rekey_coverage : float
+        Re-key a body when its key points cover less than this fraction of the points it
+        would get now (0: never).
     template_refresh : bool
-        With ``reference``: attach new points (from the current frame at the estimated pose)
-        where model surface not covered by the reference comes into view.
+        (legacy) Attach new points from the current frame where model surface not covered
+        by the reference comes into view.
     refresh_min_fraction : float
-        Refresh only when uncovered visible pixels exceed this fraction of the visible ones.
+        (legacy) Refresh only when uncovered visible pixels exceed this fraction.
     brightness_gain_offset : bool
         Per-body brightness gain and offset between reference and image (shading changes
         with pose), fitted at the end of each frame and applied to the next.
@@ -98,8 +128,15 @@ class TrackerOptions:
     point_stride : int
         Take every ``point_stride``-th model pixel in rows and columns (at least).
     max_points : int
-        The stride is raised until the first frame has at most this many model points
-        (FINDINGS: ~3,500 held a 5-DOF arm; cost grows linearly with points).
+        Model points are thinned on a regular grid until the first frame has at most
+        about this many (cost grows linearly with points).
+    min_body_points : int
+        Thinning stops for a body at this many points (0: one grid for all bodies), so
+        small parts — a hand at low resolution — keep enough points to be tracked.
+    bounded_solve : bool
+        Joint limits as bounds on every Gauss–Newton step, solved together with the
+        constraint rows (False: clip after each update, which lets a joint on its limit
+        pull a constrained site off its surface).
     damping : float
         Relative Tikhonov damping of eq. (9) (see ``geotrack.fusion``).
     step_tolerance : float
@@ -107,18 +144,36 @@ class TrackerOptions:
     max_step : float
         Largest accepted max |q̇| per iteration (rad or m); larger steps are scaled down.
     max_frame_motion : float
-        A frame whose total update exceeds this (rad or m) is DIVERGED.
+        A frame whose total update exceeds this (rad or m) is LOST (``diverged``) and
+        its pose held at the prediction.
     min_points_fraction : float
-        A frame with fewer visible model points than this fraction of the first frame's is
-        FEW_POINTS.
+        Fewer visible model points than this fraction of the first frame's: LOST
+        (``few_points``).
     depth_tolerance_m : float
         A reference point is visible when the rendered depth at its pixel is within this.
+    lost_ncc : float
+        LOST (``photometric``) when the normalised cross-correlation of the model's
+        reference intensities with the image at the estimated pose, averaged over the
+        points, falls below this.
+    degraded_ncc : float
+        DEGRADED (``part_mismatch``) when one body's correlation falls below this.
+    min_texture : float
+        LOST (``no_texture``) when the mean image gradient at the model points falls below
+        this fraction of the first frame's.
+    constraint_tolerance_m : float
+        DEGRADED (``constraint_unsatisfied``) when a constrained site ends farther than this
+        from its locus (``limit_vs_constraint`` too when a joint limit is active).
+    conflict_px : float
+        DEGRADED (``constraint_conflict``) when the image alone would move a constrained
+        site by more than this many pixels away from where the constraints hold it.
     """
 
     iterations: int = 5
     pyramid_levels: int = 3
     reference: bool = True
-    template_refresh: bool = True
+    rekey_rotation_deg: float = 15.0
+    rekey_coverage: float = 0.7
+    template_refresh: bool = False
     refresh_min_fraction: float = 0.02
     brightness_gain_offset: bool = True
     robust: bool = True
@@ -128,12 +183,19 @@ class TrackerOptions:
     erosion_px: int = 1
     point_stride: int = 1
     max_points: int = 6000
+    min_body_points: int = 100
+    bounded_solve: bool = True
     damping: float = 1e-4
     step_tolerance: float = 1e-4
     max_step: float = 0.3
     max_frame_motion: float = 1.0
     min_points_fraction: float = 0.2
     depth_tolerance_m: float = 0.01
+    lost_ncc: float = 0.5
+    degraded_ncc: float = 0.5
+    min_texture: float = 0.1
+    constraint_tolerance_m: float = 0.002
+    conflict_px: float = 2.0
 
     def __post_init__(self):
         positive_int = ("iterations", "pyramid_levels", "point_stride", "max_points")
@@ -145,14 +207,28 @@ class TrackerOptions:
             elif f.name in positive_int:
                 if not isinstance(v, int) or v < 1:
                     raise GeoTrackError(f"TrackerOptions.{f.name} must be an int >= 1; got {v!r}")
+            elif f.name == "rekey_rotation_deg":
+                if not (isinstance(v, int | float) and v > 0):
+                    raise GeoTrackError(
+                        f"TrackerOptions.{f.name} must be a number > 0 (inf: never); got {v!r}"
+                    )
             elif not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
                 raise GeoTrackError(f"TrackerOptions.{f.name} must be a number >= 0; got {v!r}")
 
     @classmethod
     def legacy(cls, **changes) -> TrackerOptions:
-        """The default tracker as first landed (fixed model-attached reference, joint
-        limits clipped after each update): kept so that ablations can compare against it."""
-        return cls(**changes)
+        """The default tracker as first landed: one reference from frame 0, extended where
+        new surface comes into view; one thinning grid for all bodies; joint limits clipped
+        after each update. Kept so that ablations can compare against it."""
+        base = dict(
+            rekey_rotation_deg=math.inf,
+            rekey_coverage=0.0,
+            template_refresh=True,
+            min_body_points=0,
+            bounded_solve=False,
+        )
+        base.update(changes)
+        return cls(**base)
 
     @classmethod
     def paper(cls, **changes) -> TrackerOptions:
@@ -168,18 +244,19 @@ class TrackerOptions:
             constant_velocity=False,
             smoothing_sigma=2.0,
             erosion_px=1,
+            min_body_points=0,
+            bounded_solve=False,
         )
         base.update(changes)
         return cls(**base)
 
 
 class FrameStatus(enum.Enum):
-    """Outcome of one frame."""
+    """Outcome of one frame (the rule: :func:`frame_status`)."""
 
-    OK = "ok"
-    FEW_POINTS = "few visible model points; pose rests on the constraints and prediction"
-    DIVERGED = "update exploded; pose held at the prediction"
-    NON_FINITE = "NaN or inf in the solve; pose held at the prediction"
+    OK = "tracked: the image agrees with the pose"
+    DEGRADED = "tracked with a warning: part of the model or a constraint disagrees"
+    LOST = "the image no longer supports the pose"
 
 
 class TrackStatus(enum.Enum):
@@ -187,7 +264,31 @@ class TrackStatus(enum.Enum):
 
     OK = "every frame tracked"
     DEGRADED = "some frames were not OK (see diagnostics)"
-    LOST = "the last frame was not OK; the track is not reliable at its end"
+    LOST = "the last frame was LOST; the track is not reliable at its end"
+
+
+#: What ``FrameDiagnostics.issues`` may contain, and the status each issue implies.
+ISSUES: dict[str, tuple[FrameStatus, str]] = {
+    "non_finite": (FrameStatus.LOST, "NaN or inf in the solve; pose held at the prediction"),
+    "diverged": (FrameStatus.LOST, "the update exploded; pose held at the prediction"),
+    "few_points": (FrameStatus.LOST, "few model points visible; pose rests on the prior"),
+    "no_texture": (FrameStatus.LOST, "no image gradient on the model (blank or flat frame)"),
+    "photometric": (FrameStatus.LOST, "the image does not match the model's reference"),
+    "part_mismatch": (FrameStatus.DEGRADED, "one body does not match its reference"),
+    "constraint_unsatisfied": (FrameStatus.DEGRADED, "a constrained site is off its locus"),
+    "limit_vs_constraint": (
+        FrameStatus.DEGRADED,
+        "a joint limit is active while a constraint is not satisfied",
+    ),
+    "constraint_conflict": (
+        FrameStatus.DEGRADED,
+        "the image pulls a constrained site away from where the constraints hold it",
+    ),
+    "constraint_far_at_q0": (
+        FrameStatus.DEGRADED,
+        "a constrained site starts far (> 5 cm) from its locus at q0",
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -197,13 +298,25 @@ class FrameDiagnostics:
     Attributes
     ----------
     iterations : int, Gauss–Newton iterations summed over pyramid levels
-    residual : float, RMS brightness residual (after gain/offset) at the finest level
-        at the last linearisation, brightness units in [0, 1]
+    residual : float, RMS brightness residual (after gain/offset) at the final pose, finest
+        level, brightness units in [0, 1]
     n_points : int, model points used at the finest level
     constraint_distance_m : float, largest distance of a constrained site from its locus at
         the final pose, metres (NaN without constraints)
     status : FrameStatus
     seconds : float, wall time of the frame
+    issues : tuple of str, keys of :data:`ISSUES` that made the status (empty when OK)
+    ncc : float, normalised cross-correlation of reference and image at the final pose,
+        point-weighted mean over bodies (1 = perfect match, ~0 = unrelated)
+    ncc_min : float, the lowest per-body correlation (bodies with enough points)
+    ncc_min_body : str, the body it belongs to
+    inlier_fraction : float, points within the Huber threshold
+    visible_fraction : float, points used / points of the first frame
+    texture : float, mean image-gradient magnitude at the model points / the first frame's
+    image_pull_px : float, how far the image alone would move a constrained site, pixels
+        (NaN without constraints)
+    active_limits : tuple of str, joints held at a limit by the last solve
+    rekeyed : tuple of str, bodies re-keyed after this frame
     """
 
     iterations: int
@@ -212,6 +325,29 @@ class FrameDiagnostics:
     constraint_distance_m: float
     status: FrameStatus
     seconds: float
+    issues: tuple = ()
+    ncc: float = float("nan")
+    ncc_min: float = float("nan")
+    ncc_min_body: str = ""
+    inlier_fraction: float = float("nan")
+    visible_fraction: float = float("nan")
+    texture: float = float("nan")
+    image_pull_px: float = float("nan")
+    active_limits: tuple = ()
+    rekeyed: tuple = ()
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """What :meth:`Tracker.step` returns for one frame."""
+
+    index: int
+    qpos: np.ndarray
+    diagnostics: FrameDiagnostics
+
+    @property
+    def status(self) -> FrameStatus:
+        return self.diagnostics.status
 
 
 @dataclass(frozen=True)
@@ -223,189 +359,483 @@ class TrackResult:
     status: TrackStatus = field(default=TrackStatus.OK)
 
 
-# -- input validation ---------------------------------------------------------------------
-def _check_frames(frames, camera: Camera) -> np.ndarray:
-    arr = np.asarray(frames)
-    if arr.ndim not in (3, 4) or (arr.ndim == 4 and arr.shape[3] != 3):
-        raise GeoTrackError(
-            f"frames must have shape (T, H, W, 3) or (T, H, W); got {arr.shape}. "
-            "Stack the video frames along the first axis."
-        )
-    if arr.shape[0] < 1:
-        raise GeoTrackError("frames must hold at least one frame; got 0")
-    if arr.shape[1:3] != (camera.height, camera.width):
-        raise GeoTrackError(
-            f"frames are {arr.shape[2]}x{arr.shape[1]} (W x H) but the camera is "
-            f"{camera.width}x{camera.height}; use camera.scaled(...) or resize the frames"
-        )
-    if arr.dtype != np.uint8 and not np.issubdtype(arr.dtype, np.floating):
-        raise GeoTrackError(f"frames must be uint8 or float; got dtype {arr.dtype}")
-    if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
-        raise GeoTrackError("frames contain NaN or inf; clean or mask them first")
-    return arr
+def frame_status(issues: Iterable[str]) -> FrameStatus:
+    """The status a frame's issues imply: the worst of :data:`ISSUES`, OK when none."""
+    worst = FrameStatus.OK
+    for issue in issues:
+        s = ISSUES[issue][0]
+        if s is FrameStatus.LOST:
+            return s
+        worst = s
+    return worst
 
 
-def _check_constraints(constraints, body: BodyModel) -> tuple[SiteConstraint, ...]:
-    cons = tuple(constraints)
-    for c in cons:
-        if not isinstance(c, SiteConstraint):
-            raise GeoTrackError(
-                f"constraints must be geotrack.SiteConstraint objects; got {type(c).__name__}"
-            )
-    body.site_ids([c.site for c in cons])
-    return cons
+def constraint_distance(body: BodyModel, q, constraints) -> float:
+    """Largest distance of a constrained site from its locus at pose ``q``, metres (NaN
+    without constraints): ``FrameDiagnostics.constraint_distance_m``."""
+    if not constraints:
+        return float("nan")
+    p = body.site_positions(q, [c.site for c in constraints])
+    return float(max(c.surface.distance(p[i : i + 1])[0] for i, c in enumerate(constraints)))
 
 
-# -- the engine ---------------------------------------------------------------------------
+def track_result(qs: np.ndarray, diags) -> TrackResult:
+    """A TrackResult with the overall status: LOST if the last frame is LOST, DEGRADED if
+    any frame is not OK, else OK."""
+    diags = tuple(diags)
+    bad = [d.status is not FrameStatus.OK for d in diags]
+    if diags[-1].status is FrameStatus.LOST:
+        overall = TrackStatus.LOST
+    else:
+        overall = TrackStatus.DEGRADED if any(bad) else TrackStatus.OK
+    return TrackResult(qs, diags, overall)
+
+
+# -- the reference --------------------------------------------------------------------------
 @dataclass
 class _Template:
-    """Model points with a brightness per pyramid level, sorted by body id."""
+    """Model points sorted by body, with a brightness per pyramid level and, per level, the
+    indices of the points used there."""
 
     points: ModelPoints
-    values: list[np.ndarray]  # per level, (N,) brightness
+    values: list  # per level, (N,) brightness
+    levels: list  # per level, (n_l,) int indices into points (None: all)
+    grid: np.ndarray  # (N,) int, thinning grid spacing the point was kept on (render pixels)
+    uv: np.ndarray  # (N, 2) int, render-grid pixel the point was taken from
 
-    def sorted(self) -> _Template:
-        order = np.argsort(self.points.body, kind="stable")
-        return _Template(self.points.subset(order), [v[order] for v in self.values])
+    def subset(self, index) -> _Template:
+        return _Template(
+            self.points.subset(index),
+            [v[index] for v in self.values],
+            [None] * len(self.levels),
+            self.grid[index],
+            self.uv[index],
+        )
+
+    @staticmethod
+    def concatenate(parts, n_levels: int) -> _Template:
+        parts = [p for p in parts if len(p.points)]
+        pts = ModelPoints.concatenate([p.points for p in parts])
+        order = np.argsort(pts.body, kind="stable")
+        return _Template(
+            pts.subset(order),
+            [np.concatenate([p.values[k] for p in parts])[order] for k in range(n_levels)],
+            [None] * n_levels,
+            np.concatenate([p.grid for p in parts])[order],
+            np.concatenate([p.uv for p in parts])[order],
+        )
 
 
-class _Engine:
-    def __init__(self, frames, camera, body, constraints, options: TrackerOptions):
-        self.frames = frames
-        self.camera = camera
-        self.body = body
-        self.constraints = constraints
+def _level_indices(tpl: _Template, n_levels: int, min_body_points: int) -> list:
+    """Points used at each pyramid level: all at the finest; at level l the points on a
+    grid 2^l times coarser, except that a body keeps all its points when that would leave
+    it fewer than ``min_body_points`` (0: all points at every level)."""
+    out = [None]
+    if min_body_points <= 0:
+        return out + [None] * (n_levels - 1)
+    body = tpl.points.body
+    counts_all = np.bincount(body, minlength=1)
+    for level in range(1, n_levels):
+        step = tpl.grid << level
+        keep = (tpl.uv[:, 0] % step == 0) & (tpl.uv[:, 1] % step == 0)
+        kept = np.bincount(body[keep], minlength=len(counts_all))
+        small = kept < np.minimum(min_body_points, counts_all)
+        keep |= small[body]
+        out.append(np.flatnonzero(keep))
+    return out
+
+
+def _rotation_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle (degrees) between rotations a and b, each (n, 3, 3)."""
+    tr = np.einsum("nij,nij->n", a, b)  # trace(aᵀ b)
+    return np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
+
+
+class Tracker:
+    """Track an articulated body frame by frame (a streaming form of :func:`track`).
+
+    Parameters
+    ----------
+    camera : Camera, calibrated, of the frames' size
+    model : BodyModel, the body; only its tracked joints move
+    q0 : ndarray of shape (nq,), the pose in the first frame
+    constraints : sequence of SiteConstraint, sites of ``model`` on world loci
+    options : TrackerOptions, default ``TrackerOptions()``
+
+    The first :meth:`step` takes the first frame (its pose is ``q0``); every later call
+    tracks the next frame. Memory does not grow with the number of frames. Close the
+    tracker (or use it as a context manager) to free its OpenGL context.
+
+    Examples
+    --------
+    >>> with geotrack.Tracker(camera, model, q0, constraints) as tracker:  # doctest: +SKIP
+    ...     for frame in frames:
+    ...         result = tracker.step(frame)
+    """
+
+    def __init__(
+        self,
+        camera: Camera,
+        model: BodyModel,
+        q0,
+        constraints: Sequence[SiteConstraint] = (),
+        options: TrackerOptions | None = None,
+    ):
+        self.camera = check_camera(camera)
+        self.body = check_model(model)
+        options = TrackerOptions() if options is None else options
+        if not isinstance(options, TrackerOptions):
+            raise GeoTrackError(f"options must be TrackerOptions; got {type(options).__name__}")
         self.opt = options
+        self.q0 = self.body.check_qpos(q0, "q0")
+        self.constraints = check_constraints(constraints, self.body)
         self.levels = [level_camera(camera, k) for k in range(options.pyramid_levels)]
-        self._stacks: dict[int, list[np.ndarray]] = {}
-        self._render_cache = None  # (qpos, visible_points(...) result)
+        nbody = self.body.model.nbody
+        self.gain = [np.ones(nbody) for _ in self.levels]
+        self.offset = [np.zeros(nbody) for _ in self.levels]
         self.renderer = None
-        self._set_stride(options.point_stride)
-        # Brightness gain/offset per level and body, E ≈ gain · reference + offset, carried
-        # from frame to frame (shading changes slowly with pose).
-        self.gain = [np.ones(body.model.nbody) for _ in self.levels]
-        self.offset = [np.zeros(body.model.nbody) for _ in self.levels]
+        self.index = -1
+        self._history: list[np.ndarray] = []  # the last two poses
+        self._stacks = None  # the current frame's pyramid
+        self._template: _Template | None = None
+        self._key_rot = np.tile(np.eye(3), (nbody, 1, 1))
+        self._n_first = 0
+        self._texture_first = float("nan")
+        self._grid = 1  # thinning grid (render pixels)
+        self._view = None  # (qpos, render at qpos)
+        self._body_names = ["world", *self.body.body_names]
+        limited = self.body.step_bounds(self.q0)
+        self._limited = np.isfinite(limited[0]) | np.isfinite(limited[1])
 
-    def close(self):
-        self.renderer.close()
-
-    def _set_stride(self, stride: int) -> None:
-        """Render the model on the every-``stride``-th-pixel grid: a camera with K scaled by
-        1/stride, so its pixel (i, j) is pixel (stride·i, stride·j) of the frames and the
-        render costs 1/stride² of a full one."""
+    # -- lifetime ------------------------------------------------------------------------
+    def close(self) -> None:
         if self.renderer is not None:
             self.renderer.close()
+            self.renderer = None
+
+    def __enter__(self) -> Tracker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- image side ----------------------------------------------------------------------
+    def _image_stacks(self, frame) -> list[np.ndarray]:
+        """Per level (H_l, W_l, 3) float32 of (E, E_X, E_Y)."""
+        e = smooth(brightness(frame), self.opt.smoothing_sigma)
+        out = []
+        for img in pyramid(e, self.opt.pyramid_levels):
+            ex, ey = spatial_gradients(img)
+            out.append(np.dstack([img, ex, ey]))
+        return out
+
+    # -- model side ----------------------------------------------------------------------
+    def _choose_resolution(self, q) -> None:
+        """Render stride and thinning grid from a full-resolution render at ``q``."""
+        opt = self.opt
+        r = ModelRenderer(self.body, self.camera)
+        try:
+            geom, _ = r.geoms_and_depth(q)
+        finally:
+            r.close()
+        keep = eroded_labels(geom, opt.erosion_px)
+        n = int(keep.sum())
+        overall = max(opt.point_stride, int(np.ceil(np.sqrt(n / opt.max_points))))
+        stride = overall
+        if opt.min_body_points > 0 and n:
+            body = self.body.model.geom_bodyid[geom[keep]]
+            counts = np.bincount(body)
+            counts = counts[counts >= 20]  # a body seen by a few pixels does not decide
+            if len(counts):
+                finest = int(np.floor(np.sqrt(counts.min() / opt.min_body_points)))
+                stride = int(np.clip(finest, max(1, -(-overall // 2)), overall))
+                stride = max(stride, opt.point_stride)
         self.stride = stride
         self.rcam = stride_camera(self.camera, stride)
         self.renderer = ModelRenderer(self.body, self.rcam)
-        self._render_cache = None
+        # the grid, in render pixels, that thins the whole model to about max_points
+        self._grid = max(1, int(round(overall / stride))) if opt.min_body_points > 0 else 1
 
-    # image side -------------------------------------------------------------------
-    def stacks(self, t: int) -> list[np.ndarray]:
-        """Per level (H_l, W_l, 3) float32 of (E, E_X, E_Y) of frame t."""
-        if t not in self._stacks:
-            e = smooth(brightness(self.frames[t]), self.opt.smoothing_sigma)
-            out = []
-            for img in pyramid(e, self.opt.pyramid_levels):
-                ex, ey = spatial_gradients(img)
-                out.append(np.dstack([img, ex, ey]))
-            for old in [k for k in self._stacks if k < t - 1]:
-                del self._stacks[old]
-            self._stacks[t] = out
-        return self._stacks[t]
+    def _render(self, q):
+        if self._view is None or not np.array_equal(self._view[0], q):
+            geom, depth = self.renderer.geoms_and_depth(q)
+            self._view = (np.array(q), geom, depth, eroded_labels(geom, self.opt.erosion_px))
+        return self._view[1:]
 
-    # model side -------------------------------------------------------------------
-    def render(self, qpos):
-        if self._render_cache is None or not np.array_equal(self._render_cache[0], qpos):
-            res = self.renderer.visible_points(qpos, erosion_px=self.opt.erosion_px)
-            self._render_cache = (np.array(qpos), res)
-        return self._render_cache[1]
+    def _select(self, q, bodies=None) -> tuple[ModelPoints, np.ndarray, np.ndarray]:
+        """Model points at ``q`` (optionally only on ``bodies``, a (nbody,) bool mask),
+        thinned per body: (points, grid spacing per point, render pixel per point)."""
+        geom, depth, keep = self._render(q)
+        v, u = np.nonzero(keep)
+        g = geom[v, u]
+        b = self.body.model.geom_bodyid[g].astype(int)
+        nbody = self.body.model.nbody
+        spacing = np.full(nbody, self._grid)
+        if self.opt.min_body_points > 0 and self._grid > 1:
+            counts = np.bincount(b, minlength=nbody)
+            fit = np.floor(np.sqrt(counts / self.opt.min_body_points)).astype(int)
+            spacing = np.clip(fit, 1, self._grid)
+        sel = (u % spacing[b] == 0) & (v % spacing[b] == 0)
+        if bodies is not None:
+            sel &= bodies[b]
+        v, u, g, b = v[sel], u[sel], g[sel], b[sel]
+        order = np.argsort(b, kind="stable")  # sorted by body (rows are built per body)
+        v, u, g, b = v[order], u[order], g[order], b[order]
+        z = depth[v, u].astype(float)
+        uv = np.stack([u, v], 1)
+        p_cam = self.rcam.backproject(uv.astype(float), z)
+        p_world = (p_cam - self.rcam.t) @ self.rcam.R
+        xpos, xmat = self.body.body_poses(q)
+        local = np.einsum("nji,nj->ni", xmat[b], p_world - xpos[b])
+        return ModelPoints(b, g.astype(int), local), spacing[b], uv
 
-    def template_at(self, t: int, qpos, points: ModelPoints) -> _Template:
-        """Brightness of frame t at the projections of ``points`` at ``qpos``, per level."""
-        xpos, xmat = self.body.body_poses(qpos)
+    def _sample_levels(self, stacks, q, points: ModelPoints) -> list[np.ndarray]:
+        xpos, xmat = self.body.body_poses(q)
         pc = self.camera.to_camera(points.world(xpos, xmat))
-        vals = [
+        return [
             sample(np.ascontiguousarray(st[..., 0]), cam.project_camera(pc))
-            for st, cam in zip(self.stacks(t), self.levels, strict=True)
+            for st, cam in zip(stacks, self.levels, strict=True)
         ]
-        return _Template(points, vals).sorted()
 
-    def choose_stride(self, qpos) -> None:
-        """Raise the stride until the model has at most ``max_points`` pixels at ``qpos``."""
-        n = len(self.render(qpos)[0]) * self.stride**2
-        stride = max(self.stride, int(np.ceil(np.sqrt(n / self.opt.max_points))))
-        if stride != self.stride:
-            self._set_stride(stride)
+    def _new_template(self, stacks, q, bodies=None) -> _Template:
+        points, grid, uv = self._select(q, bodies)
+        return _Template(
+            points, self._sample_levels(stacks, q, points), [None] * len(self.levels), grid, uv
+        )
 
-    def new_template(self, t: int, qpos) -> _Template:
-        points = self.render(qpos)[0]
-        return self.template_at(t, qpos, points)
+    def _finish(self, tpl: _Template) -> _Template:
+        tpl.levels = _level_indices(tpl, len(self.levels), self.opt.min_body_points)
+        return tpl
 
-    def visible(self, template: _Template, qpos) -> np.ndarray:
-        """(N,) bool: template points unoccluded and away from silhouettes at ``qpos``."""
-        _, _, _, geom, depth = self.render(qpos)
-        xpos, xmat = self.body.body_poses(qpos)
+    def _visible(self, tpl: _Template, q) -> np.ndarray:
+        """(N,) bool: template points unoccluded and away from silhouettes at ``q``."""
+        geom, depth, _ = self._render(q)
+        xpos, xmat = self.body.body_poses(q)
         rc = self.rcam
-        pc = rc.to_camera(template.points.world(xpos, xmat))
+        pc = rc.to_camera(tpl.points.world(xpos, xmat))
         uv = rc.project_camera(pc)
         ok = inside(uv, rc.width, rc.height, 0.0) & (pc[:, 2] > 0)
         iu = np.clip(np.rint(uv[:, 0]).astype(int), 0, rc.width - 1)
         iv = np.clip(np.rint(uv[:, 1]).astype(int), 0, rc.height - 1)
-        ok &= geom[iv, iu] == template.points.geom
+        ok &= geom[iv, iu] == tpl.points.geom
         ok &= np.abs(depth[iv, iu] - pc[:, 2]) < self.opt.depth_tolerance_m
         return ok
 
-    def refresh(self, template: _Template, t: int, qpos) -> _Template:
-        """Attach points where visible model surface is not covered by the template."""
-        new_points, uv_new, _, geom, _ = self.render(qpos)
-        if len(new_points) == 0:
-            return template
-        vis = self.visible(template, qpos)
-        xpos, xmat = self.body.body_poses(qpos)
-        uv = self.rcam.project(template.points.subset(vis).world(xpos, xmat))
+    def _refresh(self, tpl: _Template, stacks, q) -> _Template:
+        """(legacy) Attach points where visible model surface is not covered."""
+        new = self._new_template(stacks, q)
+        if len(new.points) == 0:
+            return tpl
+        vis = self._visible(tpl, q)
+        xpos, xmat = self.body.body_poses(q)
+        uv = self.rcam.project(tpl.points.subset(vis).world(xpos, xmat))
+        geom = self._render(q)[0]
         covered = np.zeros(geom.shape, bool)
-        r = 1  # a template point covers the render pixels next to it
         iu = np.rint(uv[:, 0]).astype(int)
         iv = np.rint(uv[:, 1]).astype(int)
-        for du in range(-r, r + 1):
-            for dv in range(-r, r + 1):
+        for du in (-1, 0, 1):  # a template point covers the render pixels next to it
+            for dv in (-1, 0, 1):
                 cu = np.clip(iu + du, 0, geom.shape[1] - 1)
                 cv = np.clip(iv + dv, 0, geom.shape[0] - 1)
                 covered[cv, cu] = True
-        fresh = ~covered[uv_new[:, 1].astype(int), uv_new[:, 0].astype(int)]
-        if fresh.sum() <= self.opt.refresh_min_fraction * len(new_points):
-            return template
-        add = self.template_at(t, qpos, new_points.subset(fresh))
-        pts = ModelPoints.concatenate([template.points, add.points])
-        vals = [np.concatenate([a, b]) for a, b in zip(template.values, add.values, strict=True)]
-        return _Template(pts, vals).sorted()
+        fresh = ~covered[new.uv[:, 1], new.uv[:, 0]]
+        if fresh.sum() <= self.opt.refresh_min_fraction * len(new.points):
+            return tpl
+        return self._finish(_Template.concatenate([tpl, new.subset(fresh)], len(self.levels)))
 
-    # one frame -----------------------------------------------------------------------
-    def align(self, t: int, template: _Template, q_pred: np.ndarray, n_first: int):
-        """Gauss–Newton alignment of frame t to ``template`` from ``q_pred`` (eq. 9 per step)."""
+    def _rekey(self, tpl: _Template, stacks, q, bodies: np.ndarray) -> _Template:
+        """Replace the points of ``bodies`` ((nbody,) bool) by points of this frame at q."""
+        new = self._new_template(stacks, q, bodies)
+        old = tpl.subset(~bodies[tpl.points.body])
+        out = _Template.concatenate([old, new], len(self.levels))
+        _, xmat = self.body.body_poses(q)
+        self._key_rot[bodies] = xmat[bodies]
+        for k in range(len(self.levels)):  # fresh intensities: no gain or offset yet
+            self.gain[k][bodies] = 1.0
+            self.offset[k][bodies] = 0.0
+        return self._finish(out)
+
+    # -- one frame -----------------------------------------------------------------------
+    def step(self, frame) -> FrameResult:
+        """Track one frame (the first call takes the first frame, at ``q0``)."""
+        frame = check_frame(frame, self.camera)
+        start = time.perf_counter()
+        self.index += 1
+        stacks = self._image_stacks(frame)
+        if self.index == 0:
+            return self._first(stacks, start)
+        opt = self.opt
+        prev = self._prev_stacks
+        q_prev = self._history[-1]
+        q_pred = q_prev
+        if opt.constant_velocity and len(self._history) >= 2:
+            q_pred = self.body.integrate(q_prev, self.body.difference(q_prev, self._history[-2]))
+        tpl = self._template
+        if not opt.reference:  # the previous frame at its estimated pose (the paper's E_t)
+            tpl = self._finish(self._new_template(prev, q_prev))
+            vis = np.ones(len(tpl.points), bool)
+        else:
+            vis = self._visible(tpl, q_pred)
+        fit = self._align(stacks, self._finish(tpl.subset(vis)) if not vis.all() else tpl, q_pred)
+        q = fit["q"]
+        issues = list(fit["issues"])
+        dist = constraint_distance(self.body, q, self.constraints)
+        if self.constraints and dist > opt.constraint_tolerance_m:
+            issues.append("constraint_unsatisfied")
+            if fit["active_limits"]:
+                issues.append("limit_vs_constraint")
+        status = frame_status(issues)
+        rekeyed = ()
+        if opt.reference:
+            if opt.template_refresh and status is FrameStatus.OK:
+                tpl = self._refresh(tpl, stacks, q)
+            bodies = self._due(tpl, vis, q, q_pred, fit) if status is FrameStatus.OK else None
+            if bodies is not None and bodies.any():
+                tpl = self._rekey(tpl, stacks, q, bodies)
+                rekeyed = tuple(self._body_names[b] for b in np.flatnonzero(bodies))
+            self._template = tpl
+        self._prev_stacks = stacks
+        self._push(q)
+        if issues:
+            log.warning(
+                "frame %d: %s (%s)",
+                self.index,
+                status.name,
+                "; ".join(f"{i}: {ISSUES[i][1]}" for i in dict.fromkeys(issues)),
+            )
+        diag = FrameDiagnostics(
+            iterations=fit["iterations"],
+            residual=fit["residual"],
+            n_points=fit["n_used"],
+            constraint_distance_m=dist,
+            status=status,
+            seconds=time.perf_counter() - start,
+            issues=tuple(dict.fromkeys(issues)),
+            ncc=fit["ncc"],
+            ncc_min=fit["ncc_min"],
+            ncc_min_body=fit["ncc_min_body"],
+            inlier_fraction=fit["inliers"],
+            visible_fraction=fit["n_used"] / max(self._n_first, 1),
+            texture=fit["texture"] / self._texture_first,
+            image_pull_px=fit["pull_px"],
+            active_limits=fit["active_limits"],
+            rekeyed=rekeyed,
+        )
+        return FrameResult(self.index, q.copy(), diag)
+
+    def _push(self, q) -> None:
+        self._history = [*self._history[-1:], np.array(q)]
+
+    def _first(self, stacks, start) -> FrameResult:
+        q = self.body.clip(self.q0)
+        self._choose_resolution(q)
+        tpl = self._finish(self._new_template(stacks, q))
+        if len(tpl.points) == 0:
+            raise GeoTrackError(
+                "q0: the body model covers no pixels of the camera at the first pose; check "
+                "that camera and q0 belong to the frames (same world frame, body in view)"
+            )
+        s = sample(stacks[0], self._project(q, tpl.points, 0))
+        self._texture_first = float(np.mean(np.hypot(s[:, 1], s[:, 2])))
+        if not self._texture_first > 1e-4:
+            raise GeoTrackError(
+                "the first frame has no image gradient on the model (a blank or flat frame): "
+                "nothing to track; check the frames and q0"
+            )
+        self._template = tpl
+        self._n_first = len(tpl.points)
+        _, xmat = self.body.body_poses(q)
+        self._key_rot[:] = xmat
+        self._prev_stacks = stacks
+        self._push(q)
+        dist = constraint_distance(self.body, q, self.constraints)
+        issues = ()
+        if self.constraints and dist > 0.05:
+            issues = ("constraint_far_at_q0",)
+            log.warning(
+                "q0: a constrained site is %.0f mm from its locus at the first pose; the "
+                "constraint will pull it there: check the site name and the locus",
+                1000 * dist,
+            )
+        diag = FrameDiagnostics(
+            iterations=0,
+            residual=0.0,
+            n_points=self._n_first,
+            constraint_distance_m=dist,
+            status=frame_status(issues),
+            seconds=time.perf_counter() - start,
+            issues=issues,
+            ncc=1.0,
+            ncc_min=1.0,
+            inlier_fraction=1.0,
+            visible_fraction=1.0,
+            texture=1.0,
+        )
+        return FrameResult(0, q.copy(), diag)
+
+    def _project(self, q, points: ModelPoints, level: int) -> np.ndarray:
+        xpos, xmat = self.body.body_poses(q)
+        return self.levels[level].project_camera(self.camera.to_camera(points.world(xpos, xmat)))
+
+    def _due(self, tpl: _Template, vis, q, q_pred, fit) -> np.ndarray:
+        """(nbody,) bool: bodies to re-key after this frame."""
+        opt = self.opt
+        nbody = self.body.model.nbody
+        _, xmat = self.body.body_poses(q)
+        due = _rotation_deg(xmat, self._key_rot) > opt.rekey_rotation_deg
+        if opt.rekey_coverage > 0:
+            # points each body would get now (render at the prediction) vs key points seen
+            geom, _, keep = self._render(q_pred)
+            b = self.body.model.geom_bodyid[geom[keep]]
+            spacing = np.full(nbody, self._grid, float)
+            if opt.min_body_points > 0 and self._grid > 1:
+                counts = np.bincount(b, minlength=nbody)
+                spacing = np.clip(np.floor(np.sqrt(counts / opt.min_body_points)), 1, self._grid)
+            expected = np.bincount(b, minlength=nbody) / spacing**2
+            seen = np.bincount(tpl.points.body[vis], minlength=nbody)
+            due |= (expected >= 10) & (seen < opt.rekey_coverage * expected)
+        due[0] = False
+        # a body that disagrees with its reference keeps the key it may be recovered with
+        due &= ~fit["mismatch"]
+        return due & self._movable
+
+    @property
+    def _movable(self) -> np.ndarray:
+        if not hasattr(self, "_movable_cache"):
+            from_tracked = np.zeros(self.body.model.nbody, bool)
+            m = self.body.model
+            carriers = {int(m.jnt_bodyid[m.joint(j).id]) for j in self.body.tracked_joints}
+            for b in range(1, m.nbody):
+                a = b
+                while a > 0 and a not in carriers:
+                    a = int(m.body_parentid[a])
+                from_tracked[b] = a > 0
+            self._movable_cache = from_tracked
+        return self._movable_cache
+
+    def _align(self, stacks, tpl: _Template, q_pred: np.ndarray) -> dict:
+        """Gauss–Newton alignment of the frame to ``tpl`` from ``q_pred`` (eq. 9 per step),
+        then the frame's evidence at the final pose."""
         opt = self.opt
         body = self.body
         R = self.camera.R
-        vis = (
-            self.visible(template, q_pred) if opt.reference else np.ones(len(template.points), bool)
-        )
-        tpl = _Template(template.points.subset(vis), [v[vis] for v in template.values])
-        status = FrameStatus.OK
-        if len(tpl.points) < opt.min_points_fraction * n_first:
-            status = FrameStatus.FEW_POINTS
-        stacks = self.stacks(t)
+        issues = []
         q = q_pred.copy()
-        iterations, residual, n_used = 0, np.nan, 0
+        iterations = 0
         nbody = body.model.nbody
         gains = []  # per level, coarse to fine: (gain, offset) at the level's last iterate
+        M_pix = None
+        active = np.zeros(body.n_dofs, bool)
+        use_bounds = opt.bounded_solve and self._limited.any()
         for level in reversed(range(opt.pyramid_levels)):
+            idx = tpl.levels[level] if level < len(tpl.levels) else None
+            pts = tpl.points if idx is None else tpl.points.subset(idx)
+            tval = tpl.values[level] if idx is None else tpl.values[level][idx]
+            bodies = pts.body
             cam = self.levels[level]
-            tval = tpl.values[level]
-            bodies = tpl.points.body
             for _ in range(opt.iterations):
                 xpos, xmat, jacp, jacr = body.body_jacobians(q)
-                pw = tpl.points.world(xpos, xmat)
+                pw = pts.world(xpos, xmat)
                 pc = self.camera.to_camera(pw)
                 uv = cam.project_camera(pc)
                 # points that leave the image keep their row, with weight 0 (arrays stay
@@ -422,13 +852,17 @@ class _Engine:
                 if opt.robust:
                     rho[ok] = _huber_weights(r[ok], opt.huber_k)
                 C, c, w = constraint_rows(body, q, self.constraints)
-                dq, _ = solve_stacked(A, r, rho, C, c, w, damping=opt.damping)
+                M_pix, g_pix, scale = normal_equations(A, r, rho)
+                M, g, mu = stack_constraints(M_pix, g_pix, scale, C, c, w, damping=opt.damping)
+                if use_bounds:
+                    lo, hi = body.step_bounds(q)
+                    dq = bounded_solve(M, g, lo, hi)
+                    active = (dq <= lo + 1e-12) | (dq >= hi - 1e-12)
+                else:
+                    dq = bounded_solve(M, g)
                 iterations += 1
-                if level == 0:
-                    n_used = int(ok.sum())
-                    residual = float(np.sqrt(np.sum(r**2) / n_used)) if n_used else np.nan
                 if not np.all(np.isfinite(dq)):
-                    return q_pred, iterations, residual, n_used, FrameStatus.NON_FINITE
+                    return self._failed(q_pred, iterations, "non_finite")
                 big = np.max(np.abs(dq)) if len(dq) else 0.0
                 if big > opt.max_step:
                     dq = dq * (opt.max_step / big)
@@ -438,33 +872,120 @@ class _Engine:
             if opt.brightness_gain_offset and len(e):
                 gains.append(_fit_gain_offset(e, tval, bodies, rho, nbody))
         if np.max(np.abs(body.difference(q, q_pred)), initial=0.0) > opt.max_frame_motion:
-            return q_pred, iterations, residual, n_used, FrameStatus.DIVERGED
-        if status is FrameStatus.OK and n_used < opt.min_points_fraction * n_first:
-            status = FrameStatus.FEW_POINTS  # the model left the image
+            return self._failed(q_pred, iterations, "diverged")
         if len(gains) == opt.pyramid_levels:
             self.gain = [g for g, _ in reversed(gains)]
             self.offset = [o for _, o in reversed(gains)]
-        return q, iterations, residual, n_used, status
+        out = self._evidence(stacks, tpl, q, M_pix, mu, A)
+        if out["n_used"] < opt.min_points_fraction * self._n_first:
+            issues.append("few_points")  # occluded, or the model left the image
+        if out["texture"] < opt.min_texture * self._texture_first:
+            issues.append("no_texture")
+        if out["ncc"] < opt.lost_ncc:
+            issues.append("photometric")
+        elif out["mismatch"].any():
+            issues.append("part_mismatch")
+        if out["pull_px"] > opt.conflict_px:
+            issues.append("constraint_conflict")
+        names = [self.body.joint_names[j] for j in self._dof_joints[active]]
+        out.update(q=q, iterations=iterations, issues=issues, active_limits=tuple(names))
+        return out
 
-    def constraint_distance(self, q) -> float:
-        return constraint_distance(self.body, q, self.constraints)
+    @property
+    def _dof_joints(self) -> np.ndarray:
+        m = self.body.model
+        return np.asarray(m.dof_jntid)[self.body.dof_indices]
 
+    def _failed(self, q_pred, iterations, issue) -> dict:
+        nbody = self.body.model.nbody
+        return dict(
+            q=q_pred,
+            iterations=iterations,
+            issues=[issue],
+            residual=float("nan"),
+            n_used=0,
+            ncc=float("nan"),
+            ncc_min=float("nan"),
+            ncc_min_body="",
+            inliers=float("nan"),
+            texture=float("nan"),
+            pull_px=float("nan"),
+            active_limits=(),
+            mismatch=np.zeros(nbody, bool),
+        )
 
-def constraint_distance(body: BodyModel, q, constraints) -> float:
-    """Largest distance of a constrained site from its locus at pose ``q``, metres (NaN
-    without constraints): ``FrameDiagnostics.constraint_distance_m``."""
-    if not constraints:
-        return float("nan")
-    p = body.site_positions(q, [c.site for c in constraints])
-    return float(max(c.surface.distance(p[i : i + 1])[0] for i, c in enumerate(constraints)))
+    def _evidence(self, stacks, tpl: _Template, q, M_pix, mu, A_last) -> dict:
+        """What the finest level says about the final pose: residual, inliers, per-body
+        correlation with the reference, texture, and the image's pull on the constraints."""
+        opt = self.opt
+        nbody = self.body.model.nbody
+        pts = tpl.points
+        pc = self.camera.to_camera(pts.world(*self.body.body_poses(q)))
+        uv = self.levels[0].project_camera(pc)
+        ok = inside(uv, self.camera.width, self.camera.height) & (pc[:, 2] > 0)
+        s = sample(stacks[0], np.where(ok[:, None], uv, 0.0))
+        e = s[:, 0]
+        T = tpl.values[0]
+        b = pts.body
+        ref = T
+        if opt.brightness_gain_offset:
+            ref = self.gain[0][b] * T + self.offset[0][b]
+        r = np.where(ok, ref - e, 0.0)
+        n_used = int(ok.sum())
+        residual = float(np.sqrt(np.sum(r**2) / n_used)) if n_used else float("nan")
+        rho = np.zeros(len(r))
+        rho[ok] = _huber_weights(r[ok], opt.huber_k) if opt.robust else 1.0
+        inliers = float(np.mean(rho[ok] >= 1.0)) if n_used else float("nan")
+        texture = float(np.mean(np.hypot(s[ok, 1], s[ok, 2]))) if n_used else 0.0
+        # per-body normalised cross-correlation of reference and image (gain/offset free)
+        w = ok.astype(float)
+        sw = np.bincount(b, weights=w, minlength=nbody)
+        n = np.maximum(sw, 1e-30)
+        mt = np.bincount(b, weights=w * T, minlength=nbody) / n
+        me = np.bincount(b, weights=w * e, minlength=nbody) / n
+        dt, de = T - mt[b], e - me[b]
+        stt = np.bincount(b, weights=w * dt * dt, minlength=nbody)
+        see = np.bincount(b, weights=w * de * de, minlength=nbody)
+        ste = np.bincount(b, weights=w * dt * de, minlength=nbody)
+        # bodies with enough points and texture in their reference
+        valid = (sw >= 20) & (stt / n > 0.02**2)
+        ncc_b = np.where(valid, ste / np.sqrt(np.maximum(stt * see, 1e-30)), np.nan)
+        if valid.any():
+            ncc = float(np.sum(ncc_b[valid] * sw[valid]) / np.sum(sw[valid]))
+            worst = int(np.nanargmin(ncc_b))
+            ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst]
+        else:
+            ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
+        mismatch = valid & (ncc_b < opt.degraded_ncc)
+        pull = self._image_pull(q, M_pix, mu, A_last, rho * r) if self.constraints else np.nan
+        return dict(
+            residual=residual,
+            n_used=n_used,
+            inliers=inliers,
+            texture=texture,
+            ncc=ncc if n_used else 0.0,
+            ncc_min=ncc_min,
+            ncc_min_body=ncc_min_body,
+            mismatch=mismatch,
+            pull_px=pull,
+        )
 
-
-def track_result(qs: np.ndarray, diags) -> TrackResult:
-    """A TrackResult with the overall status: LOST if the last frame is not OK, DEGRADED if
-    any frame is not OK, else OK."""
-    bad = [d.status is not FrameStatus.OK for d in diags]
-    overall = TrackStatus.LOST if bad[-1] else TrackStatus.DEGRADED if any(bad) else TrackStatus.OK
-    return TrackResult(qs, tuple(diags), overall)
+    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
+        """Pixels a constrained site would move if the image alone took one more
+        Gauss–Newton step from the final pose (the rows of the last linearisation)."""
+        if M_pix is None or A_last is None or len(A_last) != len(weighted_r):
+            return float("nan")
+        g = A_last.T @ weighted_r
+        try:
+            dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M_pix + mu * np.eye(len(g))), g)
+        except (np.linalg.LinAlgError, ValueError):
+            return float("nan")
+        sites = [c.site for c in self.constraints]
+        p, jac = self.body.site_jacobians(q, sites)
+        pc = self.camera.to_camera(p)
+        moved = self.camera.to_camera(p + jac @ dq)
+        du = self.camera.project_camera(moved) - self.camera.project_camera(pc)
+        return float(np.max(np.linalg.norm(du, axis=1)))
 
 
 def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
@@ -518,7 +1039,8 @@ def track(
 
     Parameters
     ----------
-    frames : ndarray of shape (T, H, W, 3) or (T, H, W), uint8 or float (brightness)
+    frames : ndarray of shape (T, H, W, 3) or (T, H, W), uint8 or float brightness in
+        [0, 1]; or any iterable of such frames (a video reader), which is not held in memory
     camera : Camera, calibrated, of size W x H
     model : BodyModel, the body; only its tracked joints move
     q0 : ndarray of shape (nq,), the pose in frame 0
@@ -530,73 +1052,17 @@ def track(
     -------
     TrackResult
     """
-    if not isinstance(camera, Camera):
-        raise GeoTrackError(f"camera must be a geotrack.Camera; got {type(camera).__name__}")
-    if not isinstance(model, BodyModel):
-        raise GeoTrackError(
-            f"model must be a geotrack.BodyModel; got {type(model).__name__}. "
-            "Build one with geotrack.BodyModel.from_xml(xml)."
-        )
-    options = TrackerOptions() if options is None else options
-    if not isinstance(options, TrackerOptions):
-        raise GeoTrackError(f"options must be TrackerOptions; got {type(options).__name__}")
-    frames = _check_frames(frames, camera)
-    q0 = model.check_qpos(q0, "q0")
-    constraints = _check_constraints(constraints, model)
-    engine = _Engine(frames, camera, model, constraints, options)
-    try:
-        return _track(engine, q0, callback)
-    finally:
-        engine.close()
-
-
-def _track(engine: _Engine, q0: np.ndarray, callback) -> TrackResult:
-    opt = engine.opt
-    body = engine.body
-    T = len(engine.frames)
-    qs = np.zeros((T, body.nq))
-    start = time.perf_counter()
-    q = body.clip(q0)
-    qs[0] = q
-    engine.choose_stride(q)
-    template = engine.new_template(0, q)
-    n_first = len(template.points)
-    if n_first == 0:
-        raise GeoTrackError(
-            "q0: the body model covers no pixels of the camera at the first pose; check that "
-            "camera and q0 belong to the frames (same world frame, body in view)"
-        )
-    diags = [
-        FrameDiagnostics(
-            0,
-            0.0,
-            n_first,
-            engine.constraint_distance(q),
-            FrameStatus.OK,
-            time.perf_counter() - start,
-        )
-    ]
-    if callback is not None:
-        callback(0)
-    for t in range(1, T):
-        start = time.perf_counter()
-        q_prev = qs[t - 1]
-        q_pred = q_prev
-        if opt.constant_velocity and t >= 2:
-            q_pred = body.integrate(q_prev, body.difference(q_prev, qs[t - 2]))
-        if not opt.reference:
-            template = engine.new_template(t - 1, q_prev)
-        q, its, res, n_used, status = engine.align(t, template, q_pred, n_first)
-        qs[t] = q
-        if opt.reference and opt.template_refresh and status is FrameStatus.OK:
-            template = engine.refresh(template, t, q)
-        if status is not FrameStatus.OK:
-            log.warning("frame %d: %s", t, status.value)
-        diags.append(
-            FrameDiagnostics(
-                its, res, n_used, engine.constraint_distance(q), status, time.perf_counter() - start
-            )
-        )
-        if callback is not None:
-            callback(t)
-    return track_result(qs, diags)
+    check_camera(camera)
+    if isinstance(frames, np.ndarray) or isinstance(frames, list | tuple):
+        frames = check_frames(frames, camera)
+    qs, diags = [], []
+    with Tracker(camera, model, q0, constraints, options) as tracker:
+        for frame in frames:
+            result = tracker.step(frame)
+            qs.append(result.qpos)
+            diags.append(result.diagnostics)
+            if callback is not None:
+                callback(result.index)
+    if not qs:
+        raise GeoTrackError("frames must hold at least one frame; got 0")
+    return track_result(np.stack(qs), diags)

@@ -41,11 +41,11 @@ from geotrack.tracker import (
     FrameDiagnostics,
     FrameStatus,
     TrackResult,
-    _check_constraints,
-    _check_frames,
     constraint_distance,
+    frame_status,
     track_result,
 )
+from geotrack.validation import check_camera, check_constraints, check_frames, check_model
 from geotrack.visibility import ModelPoints, ModelRenderer
 
 __all__ = [
@@ -189,30 +189,25 @@ class FlowFrameDiagnostics(FrameDiagnostics):
 
 
 def _validate(frames, camera, model, q0, constraints, options, cls):
-    if not isinstance(camera, Camera):
-        raise GeoTrackError(f"camera must be a geotrack.Camera; got {type(camera).__name__}")
-    if not isinstance(model, BodyModel):
-        raise GeoTrackError(
-            f"model must be a geotrack.BodyModel; got {type(model).__name__}. "
-            "Build one with geotrack.BodyModel.from_xml(xml)."
-        )
+    check_camera(camera)
+    check_model(model)
     options = cls() if options is None else options
     if not isinstance(options, cls):
         raise GeoTrackError(f"options must be {cls.__name__}; got {type(options).__name__}")
-    frames = _check_frames(frames, camera)
+    frames = check_frames(frames, camera)
     q0 = model.check_qpos(q0, "q0")
-    return frames, q0, _check_constraints(constraints, model), options
+    return frames, q0, check_constraints(constraints, model), options
 
 
-def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray, FrameStatus]:
-    """The frame's pose and status from a fit (the tracker's FrameStatus rules)."""
+def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray, tuple]:
+    """The frame's pose and issues from a fit (the tracker's issue codes)."""
     if not fit.ok:
-        return q_prev, FrameStatus.NON_FINITE
+        return q_prev, ("non_finite",)
     if np.max(np.abs(model.difference(fit.qpos, q_prev)), initial=0.0) > options.max_frame_motion:
-        return q_prev, FrameStatus.DIVERGED
+        return q_prev, ("diverged",)
     if n_points < options.min_points_fraction * n_first:
-        return fit.qpos, FrameStatus.FEW_POINTS
-    return fit.qpos, FrameStatus.OK
+        return fit.qpos, ("few_points",)
+    return fit.qpos, ()
 
 
 def _rms(x: np.ndarray) -> float:
@@ -277,7 +272,7 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
             constraint_distance(model, qs[0], constraints),
             FrameStatus.OK,
             time.perf_counter() - start,
-            0.0,
+            flow_seconds=0.0,
         )
     ]
     if callback is not None:
@@ -291,9 +286,10 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
         points, uv = view[0], view[1]  # model pixels at the pose of frame t − 1
         targets = uv + sample(flow, uv)
         fit = fit_to_targets(model, camera, qs[t - 1], points, targets, constraints, options.fit)
-        qs[t], status = _accept(model, qs[t - 1], fit, len(points), n_first, options)
-        if status is not FrameStatus.OK:
-            log.warning("frame %d: %s", t, status.value)
+        qs[t], issues = _accept(model, qs[t - 1], fit, len(points), n_first, options)
+        status = frame_status(issues)
+        if issues:
+            log.warning("frame %d: %s (%s)", t, status.name, ", ".join(issues))
         if t + 1 < T:
             view = renderer.visible_points(
                 qs[t], erosion_px=options.erosion_px, stride=options.point_stride
@@ -306,7 +302,8 @@ def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, render
                 constraint_distance(model, qs[t], constraints),
                 status,
                 time.perf_counter() - start,
-                flow_seconds,
+                issues=issues,
+                flow_seconds=flow_seconds,
             )
         )
         gray_prev = gray
@@ -418,7 +415,7 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
             constraint_distance(model, qs[0], constraints),
             FrameStatus.OK,
             time.perf_counter() - start,
-            detect_seconds,
+            flow_seconds=detect_seconds,
         )
     ]
     if callback is not None:
@@ -434,12 +431,13 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
         fit = fit_to_targets(
             model, camera, qs[t - 1], corners.points, corners.uv, constraints, options.fit
         )
-        qs[t], status = _accept(model, qs[t - 1], fit, len(corners), n_first, options)
-        if status is not FrameStatus.OK:
-            log.warning("frame %d: %s", t, status.value)
+        qs[t], issues = _accept(model, qs[t - 1], fit, len(corners), n_first, options)
+        status = frame_status(issues)
+        if issues:
+            log.warning("frame %d: %s (%s)", t, status.name, ", ".join(issues))
         n_fit = len(corners)
         residual = _rms(fit.residuals_px)
-        if status in (FrameStatus.OK, FrameStatus.FEW_POINTS):
+        if issues in ((), ("few_points",)):
             corners.keep(fit.residuals_px <= options.outlier_px)
         corners, detect_seconds = _refresh(corners, gray, qs[t], renderer, options)
         flow_seconds += detect_seconds
@@ -451,7 +449,8 @@ def _track_klt(frames, camera, model, q0, constraints, options, renderer, callba
                 constraint_distance(model, qs[t], constraints),
                 status,
                 time.perf_counter() - start,
-                flow_seconds,
+                issues=issues,
+                flow_seconds=flow_seconds,
             )
         )
         gray_prev = gray

@@ -127,12 +127,14 @@ def test_divergence_is_reported_not_returned(arm, arm_camera, arm_clip, caplog):
         res = geotrack.track(
             frames[:3], arm_camera, arm, truth[0], options=O(max_frame_motion=1e-4)
         )
-    assert [d.status for d in res.diagnostics[1:]] == [geotrack.FrameStatus.DIVERGED] * 2
+    assert [d.status for d in res.diagnostics[1:]] == [geotrack.FrameStatus.LOST] * 2
+    assert [d.issues for d in res.diagnostics[1:]] == [("diverged",)] * 2
     assert res.status is geotrack.TrackStatus.LOST
     assert np.array_equal(res.qpos[2], truth[0])  # held at the prediction, not garbage
     assert "update exploded" in caplog.text
     res = geotrack.track(frames[:3], arm_camera, arm, truth[0], options=O(min_points_fraction=2.0))
-    assert res.diagnostics[1].status is geotrack.FrameStatus.FEW_POINTS
+    assert res.diagnostics[1].status is geotrack.FrameStatus.LOST
+    assert "few_points" in res.diagnostics[1].issues
 
 
 def test_bad_inputs_raise_clear_errors(arm, arm_camera, arm_clip):
@@ -178,11 +180,14 @@ def test_grey_and_float_frames_agree_with_uint8(arm, arm_camera, arm_clip):
 @pytest.mark.slow
 def test_each_component_switches_alone(arm, arm_camera, arm_clip):
     frames, truth = arm_clip
-    base = O(refresh_min_fraction=0.0)  # on this clip < 2 % new surface appears per frame
+    base = O(rekey_rotation_deg=5.0)  # on this clip the parts turn by up to ~20 degrees
     ref = geotrack.track(frames, arm_camera, arm, truth[0], options=base)
     for change in [
         dict(reference=False),
-        dict(template_refresh=False),
+        dict(rekey_rotation_deg=float("inf")),
+        dict(rekey_coverage=0.99),
+        dict(min_body_points=0, max_points=1000),
+        dict(bounded_solve=False),
         dict(brightness_gain_offset=False),
         dict(robust=False),
         dict(constant_velocity=True),
@@ -197,6 +202,12 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         res = geotrack.track(frames, arm_camera, arm, truth[0], options=opt)
         assert np.all(np.isfinite(res.qpos)), change
         assert not np.array_equal(res.qpos, ref.qpos), change  # the switch is wired
+    # the legacy template refresh (a frame-0 reference extended with new surface)
+    a, b = (
+        geotrack.track(frames, arm_camera, arm, truth[0], options=O.legacy(**kw)).qpos
+        for kw in (dict(refresh_min_fraction=0.0), dict(template_refresh=False))
+    )
+    assert not np.array_equal(a, b)
 
 
 @pytest.mark.parametrize(

@@ -54,7 +54,7 @@ def test_gl_context_failure_names_the_backends(arm, arm_camera, monkeypatch):
     def broken(*args, **kwargs):
         raise mujoco.FatalError("gladLoadGL error")
 
-    monkeypatch.setattr(mujoco, "Renderer", broken)
+    monkeypatch.setattr(mujoco, "GLContext", broken)
     offsamples = int(arm.model.vis.quality.offsamples)
     with pytest.raises(RuntimeError, match="off-screen OpenGL context.*libosmesa6"):
         ModelRenderer(arm, arm_camera)

@@ -1,0 +1,90 @@
+"""Input checks shared by every tracker (``geotrack.track``, ``geotrack.Tracker`` and the
+flow-then-fit baselines): one place, one wording, each error naming the problem and the fix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geotrack.body_model import BodyModel
+from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
+from geotrack.surfaces import SiteConstraint
+
+__all__ = ["check_camera", "check_model", "check_frame", "check_frames", "check_constraints"]
+
+
+def check_camera(camera) -> Camera:
+    if not isinstance(camera, Camera):
+        raise GeoTrackError(f"camera must be a geotrack.Camera; got {type(camera).__name__}")
+    return camera
+
+
+def check_model(model) -> BodyModel:
+    if not isinstance(model, BodyModel):
+        raise GeoTrackError(
+            f"model must be a geotrack.BodyModel; got {type(model).__name__}. "
+            "Build one with geotrack.BodyModel.from_xml(xml)."
+        )
+    return model
+
+
+def _check_pixels(arr: np.ndarray, what: str) -> None:
+    if arr.dtype != np.uint8 and not np.issubdtype(arr.dtype, np.floating):
+        raise GeoTrackError(f"{what} must be uint8 or float; got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.all(np.isfinite(arr)):
+            raise GeoTrackError(f"{what} contain NaN or inf; clean or mask them first")
+        lo, hi = float(arr.min(initial=0.0)), float(arr.max(initial=0.0))
+        if lo < -1e-3 or hi > 1.0 + 1e-3:
+            raise GeoTrackError(
+                f"float {what} must be brightness in [0, 1]; got values in [{lo:g}, {hi:g}]. "
+                "Pass uint8 frames, or divide 8-bit values by 255."
+            )
+
+
+def check_frame(frame, camera: Camera) -> np.ndarray:
+    """One frame, (H, W, 3) RGB or (H, W) grey, uint8 or float brightness in [0, 1]."""
+    arr = np.asarray(frame)
+    if arr.ndim not in (2, 3) or (arr.ndim == 3 and arr.shape[2] != 3):
+        raise GeoTrackError(
+            f"a frame must have shape (H, W, 3) or (H, W); got {arr.shape}. "
+            "Pass one video frame at a time (RGB or grey)."
+        )
+    if arr.shape[:2] != (camera.height, camera.width):
+        raise GeoTrackError(
+            f"the frame is {arr.shape[1]}x{arr.shape[0]} (W x H) but the camera is "
+            f"{camera.width}x{camera.height}; use camera.scaled(...) or resize the frames"
+        )
+    _check_pixels(arr, "frames")
+    return arr
+
+
+def check_frames(frames, camera: Camera) -> np.ndarray:
+    """A whole clip, (T, H, W, 3) or (T, H, W), uint8 or float brightness in [0, 1]."""
+    arr = np.asarray(frames)
+    if arr.ndim not in (3, 4) or (arr.ndim == 4 and arr.shape[3] != 3):
+        raise GeoTrackError(
+            f"frames must have shape (T, H, W, 3) or (T, H, W); got {arr.shape}. "
+            "Stack the video frames along the first axis."
+        )
+    if arr.shape[0] < 1:
+        raise GeoTrackError("frames must hold at least one frame; got 0")
+    if arr.shape[1:3] != (camera.height, camera.width):
+        raise GeoTrackError(
+            f"frames are {arr.shape[2]}x{arr.shape[1]} (W x H) but the camera is "
+            f"{camera.width}x{camera.height}; use camera.scaled(...) or resize the frames"
+        )
+    _check_pixels(arr, "frames")
+    return arr
+
+
+def check_constraints(constraints, model: BodyModel) -> tuple[SiteConstraint, ...]:
+    cons = tuple(constraints)
+    for c in cons:
+        if not isinstance(c, SiteConstraint):
+            raise GeoTrackError(
+                f"constraints must be geotrack.SiteConstraint objects; got {type(c).__name__}"
+            )
+    model.site_ids([c.site for c in cons])
+    return cons
