@@ -187,7 +187,6 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         dict(rekey_rotation_deg=float("inf")),
         dict(rekey_coverage=0.99),
         dict(min_body_points=0, max_points=1000),
-        dict(bounded_solve=False),
         dict(brightness_gain_offset=False),
         dict(robust=False),
         dict(constant_velocity=True),
@@ -231,3 +230,48 @@ def test_free_root_motion_is_recovered(dq):
     # yaw 8 % (a small box and two thin legs: translation and rotation trade off; the
     # literal one-step method is much worse here, up to 170 %). Bound 40 %.
     assert np.abs(got - dq).max() < 0.4 * np.abs(dq).max()
+
+
+def _squat(n_frames: int):
+    """FREE_XML squatting with its heel on a fixed point: the knee rests on its upper limit
+    (0.1 rad) for the first half, then bends; the hip (ball) swings throughout; the root is
+    placed so that the heel never moves."""
+    body = geotrack.BodyModel.from_xml(FREE_XML)
+    m = body.model
+    knee = m.joint("knee")
+    hi = float(knee.range[1])
+    q = np.tile(m.qpos0, (n_frames, 1))
+    t = np.arange(n_frames) / (n_frames - 1)
+    half = t >= 0.5
+    q[:, int(knee.qposadr[0])] = np.where(half, hi - 0.8 * (t - 0.5), hi)
+    hip = int(m.joint("hip").qposadr[0])
+    angle = 0.25 * np.sin(2 * np.pi * t)
+    q[:, hip : hip + 4] = np.stack(
+        [np.cos(angle / 2), np.sin(angle / 2), 0 * t, 0 * t], 1
+    )  # about x
+    q[:, 3:7] = [np.cos(0.15), 0, 0, np.sin(0.15)]
+    heel = np.array([0.05, -0.1, 0.0])
+    for i in range(n_frames):
+        q[i, :3] = 0
+        q[i, :3] = heel - body.site_positions(q[i], ["heel"])[0]
+    return body, q, heel
+
+
+@pytest.mark.slow
+def test_a_joint_on_its_limit_does_not_pull_a_fixed_point_off():
+    body, truth, heel = _squat(24)
+    cam = look_at([0.3, -0.9, 0.2], [0.05, -0.1, 0.3], 160, 120)
+    frames = render_clip(body, cam, truth)
+    cons = [geotrack.SiteConstraint("heel", geotrack.FixedPoint(heel))]
+    err = {}
+    for bounded in (True, False):
+        res = geotrack.track(
+            frames, cam, body, truth[0], constraints=cons, options=O(bounded_solve=bounded)
+        )
+        p = np.stack([body.site_positions(q, ["heel"])[0] for q in res.qpos])
+        err[bounded] = 1000 * np.linalg.norm(p - heel, axis=1)
+    # measured (2026-12-15): heel off its point by at most 0.032 mm with the limit inside
+    # the solve (the knee held at its limit in 9 of 24 frames), 0.62 mm when clipped after
+    # each update. Bounds: 0.1 mm (the issue's target) and a factor 5 between the two.
+    assert err[True].max() < 0.1
+    assert err[False].max() > 5 * err[True].max()
