@@ -19,6 +19,9 @@ __all__ = [
     "truth_of",
     "joint_spec",
     "body_trajectory",
+    "pose_trajectory",
+    "moving_bodies",
+    "root_joint",
     "frame_table",
     "summary_row",
     "surface_table",
@@ -47,17 +50,42 @@ def joint_spec(model, joints=None) -> list[tuple[str, str, int]]:
     return out
 
 
-def body_trajectory(model, qpos) -> np.ndarray:
-    """Joint centres (T, n_bodies, 3), metres, world frame, via BodyModel.body_positions.
+def pose_trajectory(model, qpos, sites=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body poses and site positions along a trajectory, world frame.
 
-    A frame whose qpos is not finite (a method that failed there) gives NaN positions."""
-    nan = np.full((len(model.body_names), 3), np.nan)
-    return np.stack(
-        [
-            model.body_positions(q) if np.all(np.isfinite(q)) else nan
-            for q in np.asarray(qpos, dtype=float)
-        ]
-    )
+    Parameters
+    ----------
+    model : geotrack.BodyModel
+    qpos : ndarray of shape (T, nq)
+    sites : sequence of str
+        Site names of the body model.
+
+    Returns
+    -------
+    positions : ndarray of shape (T, n_bodies, 3)
+        Body frame origins (joint centres), metres, in the order of ``body_names``.
+    rotations : ndarray of shape (T, n_bodies, 3, 3)
+        Body-to-world rotation matrices.
+    site_positions : ndarray of shape (T, len(sites), 3)
+        Metres. A frame whose qpos is not finite (a method that failed there) is NaN in all
+        three.
+    """
+    q = np.asarray(qpos, dtype=float)
+    n_b, sites = len(model.body_names), list(sites)
+    pos = np.full((len(q), n_b, 3), np.nan)
+    rot = np.full((len(q), n_b, 3, 3), np.nan)
+    site_pos = np.full((len(q), len(sites), 3), np.nan)
+    for t in np.flatnonzero(np.all(np.isfinite(q), axis=1)):
+        xpos, xmat = model.body_poses(q[t])
+        pos[t], rot[t] = xpos[1:], xmat[1:]  # body 0 is the world
+        if sites:
+            site_pos[t] = model.site_positions(q[t], sites)
+    return pos, rot, site_pos
+
+
+def body_trajectory(model, qpos) -> np.ndarray:
+    """Joint centres (T, n_bodies, 3), metres, world frame (see :func:`pose_trajectory`)."""
+    return pose_trajectory(model, qpos)[0]
 
 
 def _root_index(model) -> int:
@@ -66,6 +94,12 @@ def _root_index(model) -> int:
         if int(j.type[0]) == mujoco.mjtJoint.mjJNT_FREE:
             return int(model.model.jnt_bodyid[j.id]) - 1
     return 0
+
+
+def root_joint(joints) -> str | None:
+    """The free joint among ``joints`` (a :func:`joint_spec` list), or None: the root is
+    tracked only if its free joint is. Found by kind, never by name."""
+    return next((name for name, kind, _ in joints if kind == "free"), None)
 
 
 def moving_bodies(model) -> np.ndarray:
@@ -103,12 +137,16 @@ class Truth:
 
     qpos: np.ndarray  # (T, nq)
     bodies: np.ndarray  # (T, J, 3) metres
+    rotations: np.ndarray  # (T, J, 3, 3) body-to-world
     sites: dict  # site → (T, 3) metres
+    site_body: dict  # site → index (into body_names) of the body carrying it
     loci: dict  # site → list of true loci
     normals: dict  # site → (T, k, 3)
-    joints: list  # joint_spec
-    root: int
-    moving: np.ndarray  # body indices moved by tracked joints
+    joints: list  # joint_spec of the tracked joints
+    root: int  # body index of the root (the free joint's body; 0 without one)
+    root_joint: str | None  # the tracked free joint, None when the root is not tracked
+    moving: np.ndarray  # body indices moved by tracked joints: the headline joint set
+    relative: np.ndarray  # ``moving`` without the root: the root-relative joint set
     fps: float
     camera: object
 
@@ -116,26 +154,64 @@ class Truth:
 def truth_of(seq, model) -> Truth:
     groups = site_groups(seq.constraints)
     qpos = np.asarray(seq.qpos, dtype=float)
-    sites = {s: np.stack([model.site_positions(q, [s])[0] for q in qpos]) for s in groups}
+    bodies, rotations, site_pos = pose_trajectory(model, qpos, list(groups))
+    sites = {s: site_pos[:, i] for i, s in enumerate(groups)}
     loci = {s: [c.surface for c in cons] for s, cons in groups.items()}
+    joints = joint_spec(model)
+    root, moving = _root_index(model), moving_bodies(model)
     return Truth(
         qpos=qpos,
-        bodies=body_trajectory(model, qpos),
+        bodies=bodies,
+        rotations=rotations,
         sites=sites,
+        site_body={s: int(model.model.site_bodyid[model.site_ids([s])[0]]) - 1 for s in groups},
         loci=loci,
         normals={s: _normals(loci[s], sites[s]) for s in groups},
-        joints=joint_spec(model),
-        root=_root_index(model),
-        moving=moving_bodies(model),
+        joints=joints,
+        root=root,
+        root_joint=root_joint(joints),
+        moving=moving,
+        relative=moving[moving != root],
         fps=float(seq.fps),
         camera=seq.camera,
     )
 
 
+def _over(joints: np.ndarray, t: int, metric, *, need: int = 1) -> np.ndarray:
+    """``metric()`` (T,) over a joint set; an empty set (nothing tracked moves it) is exact,
+    0, and a set too small for the metric (``need``) NaN."""
+    if len(joints) >= need:
+        return metric()
+    return np.zeros(t) if len(joints) == 0 else np.full(t, np.nan)
+
+
+def _trajectory_columns(
+    name: str, est_pos, est_rot, true_pos, true_rot, tracked: bool
+) -> dict[str, np.ndarray]:
+    """evo's APE after SE(3)/Sim(3) alignment and RPE (δ = 1 frame) of one trajectory."""
+    if not tracked:  # held at the truth by construction: no error to report
+        nan = np.full(len(true_pos), np.nan)
+        return {f"ape_se3_{name}_mm": nan, f"ape_sim3_{name}_mm": nan, f"rpe_{name}_mm": nan}
+    return {
+        f"ape_se3_{name}_mm": M.absolute_trajectory_error_mm(est_pos, true_pos, with_scale=False),
+        f"ape_sim3_{name}_mm": M.absolute_trajectory_error_mm(est_pos, true_pos, with_scale=True),
+        f"rpe_{name}_mm": M.relative_pose_error_mm(est_pos, est_rot, true_pos, true_rot),
+    }
+
+
 def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataFrame:
-    """One row per frame: every per-frame metric (units in the column names)."""
-    est_bodies = body_trajectory(model, out.qpos)
+    """One row per frame: every per-frame metric (units in the column names).
+
+    Joint sets (results/METRICS.md): MPJPE, reprojection error and jitter over the bodies a
+    tracked joint can move (``truth.moving``); root-relative MPJPE, PA-MPJPE and the
+    acceleration error over those bodies without the root (``truth.relative``);
+    ``mpjpe_all_mm`` over every body.
+    """
+    est_bodies, est_rot, est_sites = pose_trajectory(model, out.qpos, list(truth.sites))
     t = len(out.qpos)
+    mov, rel = truth.moving, truth.relative
+    est_rr = M.root_relative(est_bodies, truth.root)[:, rel]
+    true_rr = M.root_relative(truth.bodies, truth.root)[:, rel]
     cols: dict[str, np.ndarray] = {
         "method": np.full(t, method, dtype=object),
         "frame": np.arange(t),
@@ -143,47 +219,66 @@ def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataF
         "time_ms": M.time_per_frame_ms(out.seconds),
         "status": np.array(out.status, dtype=object) if len(out.status) == t else np.full(t, ""),
         "iterations": out.iterations if len(out.iterations) == t else np.full(t, -1),
-        "mpjpe_mm": M.mpjpe_mm(est_bodies, truth.bodies),
-        "mpjpe_moving_mm": M.mpjpe_mm(est_bodies[:, truth.moving], truth.bodies[:, truth.moving])
-        if len(truth.moving)
-        else np.zeros(t),
-        "mpjpe_pelvis_mm": M.pelvis_aligned_mpjpe_mm(est_bodies, truth.bodies, truth.root),
-        "mpjpe_pa_mm": M.procrustes_mpjpe_mm(est_bodies, truth.bodies),
-        "reproj_px": M.reprojection_error_px(est_bodies, truth.bodies, truth.camera),
-        "accel_err_mm_s2": M.acceleration_error_mm_s2(est_bodies, truth.bodies, truth.fps),
+        "mpjpe_mm": _over(mov, t, lambda: M.mpjpe_mm(est_bodies[:, mov], truth.bodies[:, mov])),
+        "mpjpe_all_mm": M.mpjpe_mm(est_bodies, truth.bodies),
+        "mpjpe_root_rel_mm": _over(rel, t, lambda: M.mpjpe_mm(est_rr, true_rr)),
+        # a similarity transform needs three points
+        "pa_mpjpe_mm": _over(rel, t, lambda: M.procrustes_mpjpe_mm(est_rr, true_rr), need=3),
+        "reproj_px": _over(
+            mov,
+            t,
+            lambda: M.reprojection_error_px(est_bodies[:, mov], truth.bodies[:, mov], truth.camera),
+        ),
+        "accel_err_mm_per_frame2": _over(
+            rel, t, lambda: M.acceleration_error_mm_per_frame2(est_rr, true_rr)
+        ),
+        "jitter_mm_per_frame3": _over(mov, t, lambda: M.jitter_mm_per_frame3(est_bodies[:, mov])),
     }
     errs = M.joint_errors(out.qpos, truth.qpos, truth.joints)
     angular = [v for k, v in errs.items() if k.endswith("_deg")]
     cols["joint_err_rms_deg"] = (
         np.sqrt(np.mean(np.stack(angular) ** 2, axis=0)) if angular else np.full(t, np.nan)
     )
-    site_err, site_par, site_nor, site_vio = [], [], [], []
-    for site, true_pos in truth.sites.items():
-        est = np.stack(
-            [
-                model.site_positions(q, [site])[0] if np.all(np.isfinite(q)) else np.full(3, np.nan)
-                for q in out.qpos
-            ]
+    cols.update(
+        _trajectory_columns(
+            "root",
+            est_bodies[:, truth.root],
+            est_rot[:, truth.root],
+            truth.bodies[:, truth.root],
+            truth.rotations[:, truth.root],
+            truth.root_joint is not None,
         )
+    )
+    per_site: dict[str, list] = {}  # "<quantity>_<unit>" → one (T,) array per site
+    for i, (site, true_pos) in enumerate(truth.sites.items()):
+        est = est_sites[:, i]
         comp = M.site_error_components_mm(est, true_pos, truth.normals[site])
-        vio = M.constraint_violation_mm(est, true_locus(truth.loci[site]))
-        cols[f"site_{site}_err_mm"] = comp["total_mm"]
-        cols[f"site_{site}_normal_mm"] = comp["normal_mm"]
-        cols[f"site_{site}_parallel_mm"] = comp["parallel_mm"]
-        cols[f"site_{site}_violation_mm"] = vio
+        values = {
+            "err_mm": comp["total_mm"],
+            "normal_mm": comp["normal_mm"],
+            "parallel_mm": comp["parallel_mm"],
+            "violation_mm": M.constraint_violation_mm(est, true_locus(truth.loci[site])),
+            "slide_mm_per_frame": M.site_slide_mm_per_frame(est, true_pos, truth.normals[site]),
+        }
+        for key, v in values.items():
+            cols[f"site_{site}_{key}"] = v
+            per_site.setdefault(key, []).append(v)
         for k in ("x", "y", "z"):
             cols[f"site_{site}_{k}_m"] = est[:, "xyz".index(k)]
-        site_err.append(comp["total_mm"])
-        site_par.append(comp["parallel_mm"])
-        site_nor.append(comp["normal_mm"])
-        site_vio.append(vio)
-    if truth.sites:
-        cols["site_err_mm"] = np.mean(site_err, axis=0)
-        cols["site_normal_mm"] = np.mean(site_nor, axis=0)
-        cols["site_parallel_mm"] = np.mean(site_par, axis=0)
-        cols["site_violation_mm"] = np.mean(site_vio, axis=0)
+        b = truth.site_body[site]
+        cols.update(
+            _trajectory_columns(
+                site, est, est_rot[:, b], true_pos, truth.rotations[:, b], tracked=True
+            )
+        )
+    cols.update({f"site_{key}": np.mean(v, axis=0) for key, v in per_site.items()})
     cols.update({f"err_{k}": v for k, v in errs.items()})
     return pd.DataFrame(cols)
+
+
+def _rmse(values: pd.Series) -> float:
+    """RMSE over the finite entries (NaN if none) — evo's ATE/RPE statistic."""
+    return float(np.sqrt((values**2).mean()))
 
 
 def summary_row(
@@ -195,28 +290,40 @@ def summary_row(
     *,
     lost_mm: float = LOST_MPJPE_MM,
 ) -> dict:
-    """One summary row of a method's per-frame table (means over frames unless named)."""
+    """One summary row of a method's per-frame table: means over frames (NaN frames left
+    out) unless the name says otherwise (``_max``, ``_final``, ``rmse``); ATE and RPE are
+    RMSEs over frames as evo reports them. Root columns are NaN when the root (the free
+    joint, found by kind) is not tracked."""
     errs = {c[4:]: table[c].to_numpy() for c in table if c.startswith("err_")}
     per_joint, overall = M.joint_rmse_deg(errs)
-    root_rot = [k for k in per_joint if k.endswith("_rot_deg")]
-    hinge_only = {k: v for k, v in errs.items() if k.endswith("_deg") and k not in root_rot}
-    trans = [k for k in errs if k.endswith("_trans_mm")]
+    root = truth.root_joint
+    root_rot = f"{root}_rot_deg" if root is not None else None
+    root_trans = errs.get(f"{root}_trans_mm") if root is not None else None
+    no_root = {k: v for k, v in errs.items() if k.endswith("_deg") and k != root_rot}
     row = {
         "method": method,
         "n_frames": len(table),
         "joint_rmse_deg": overall,
-        "joint_rmse_no_root_deg": M.joint_rmse_deg(hinge_only)[1],
-        "root_rot_rmse_deg": per_joint[root_rot[0]] if root_rot else np.nan,
-        "root_trans_rmse_mm": float(np.sqrt(np.mean(errs[trans[0]] ** 2))) if trans else np.nan,
+        "joint_rmse_no_root_deg": M.joint_rmse_deg(no_root)[1],
+        "root_rot_rmse_deg": per_joint[root_rot] if root_rot is not None else np.nan,
+        "root_trans_rmse_mm": float(np.sqrt(np.mean(root_trans**2)))
+        if root_trans is not None
+        else np.nan,
+        "root_trans_err_mm": float(pd.Series(root_trans).mean())
+        if root_trans is not None
+        else np.nan,
         "mpjpe_mm": float(table["mpjpe_mm"].mean()),
         "mpjpe_max_mm": float(table["mpjpe_mm"].max()),
         "mpjpe_final_mm": float(table["mpjpe_mm"].iloc[-1]),
-        "mpjpe_moving_mm": float(table["mpjpe_moving_mm"].mean()),
-        "mpjpe_pelvis_mm": float(table["mpjpe_pelvis_mm"].mean()),
-        "mpjpe_pa_mm": float(table["mpjpe_pa_mm"].mean()),
+        "mpjpe_all_mm": float(table["mpjpe_all_mm"].mean()),
+        "mpjpe_root_rel_mm": float(table["mpjpe_root_rel_mm"].mean()),
+        "pa_mpjpe_mm": float(table["pa_mpjpe_mm"].mean()),
         "reproj_px": float(table["reproj_px"].mean()),
-        "accel_err_mm_s2": float(table["accel_err_mm_s2"].mean()),
+        "accel_err_mm_per_frame2": float(table["accel_err_mm_per_frame2"].mean()),
+        "jitter_mm_per_frame3": float(table["jitter_mm_per_frame3"].mean()),
     }
+    # the old name of pa_mpjpe_mm, still read by experiments.ablations.METRICS
+    row["mpjpe_pa_mm"] = row["pa_mpjpe_mm"]
     if "site_err_mm" in table:
         row.update(
             {
@@ -226,8 +333,13 @@ def summary_row(
                 "site_parallel_mm": float(table["site_parallel_mm"].mean()),
                 "site_violation_mm": float(table["site_violation_mm"].mean()),
                 "site_violation_max_mm": float(table["site_violation_mm"].max()),
+                "site_slide_mm_per_frame": float(table["site_slide_mm_per_frame"].mean()),
             }
         )
+    for name in ["root", *truth.sites]:
+        row[f"ate_se3_{name}_mm"] = _rmse(table[f"ape_se3_{name}_mm"])
+        row[f"ate_sim3_{name}_mm"] = _rmse(table[f"ape_sim3_{name}_mm"])
+        row[f"rpe_{name}_mm"] = _rmse(table[f"rpe_{name}_mm"])
     row.update(
         {
             # a frame without a finite pose counts as lost

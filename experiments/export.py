@@ -9,6 +9,10 @@
     file is the root's pose), lines ``timestamp tx ty tz qx qy qz qw`` — time in seconds
     (frame / fps), position in metres and the body's orientation as a unit quaternion
     (scalar last, TUM order), world frame. Readable by ``evo_traj tum``.
+``tum/<method>/site_<site>.txt``
+    the same for each constrained site: the site's position and the orientation of the
+    body that carries it (``site_`` keeps a site apart from a body of the same name), so
+    ``evo_ape tum truth/site_grip_r.txt constrained/site_grip_r.txt -a`` checks a site.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from experiments.evaluate import joint_spec
+from experiments.evaluate import joint_spec, pose_trajectory
 from experiments.io import write_csv, write_text
 
 __all__ = ["qpos_columns", "qpos_frame", "write_qpos_csv", "tum_lines", "write_tum"]
@@ -67,18 +71,22 @@ def tum_lines(times, positions, rotations) -> str:
     return "".join(" ".join(f"{v:.9f}" for v in r) + "\n" for r in rows)
 
 
-def write_tum(directory, model, qpos, fps: float) -> list[Path]:
-    """One TUM file per body (joint centre) of ``model`` for the trajectory ``qpos``;
-    frames without a finite pose are left out (TUM lines carry their timestamp)."""
+def write_tum(directory, model, qpos, fps: float, sites=()) -> list[Path]:
+    """One TUM file per body (joint centre) of ``model`` and per site in ``sites`` for the
+    trajectory ``qpos``; frames without a finite pose are left out (TUM lines carry their
+    timestamp)."""
     q = np.asarray(qpos, dtype=float)
     frames = np.flatnonzero(np.all(np.isfinite(q), axis=1))  # TUM has gaps, not NaN
-    poses = [model.body_poses(q[i]) for i in frames]
-    xpos = np.stack([p[0] for p in poses]).reshape(len(frames), -1, 3)  # body 0 = world
-    xmat = np.stack([p[1] for p in poses]).reshape(len(frames), -1, 3, 3)
+    xpos, xmat, site_pos = pose_trajectory(model, q[frames], sites)
     times = frames / fps
     paths = []
     for i, name in enumerate(model.body_names):
         path = Path(directory) / f"{name}.txt"
-        write_text(path, tum_lines(times, xpos[:, i + 1], xmat[:, i + 1]))
+        write_text(path, tum_lines(times, xpos[:, i], xmat[:, i]))
+        paths.append(path)
+    for i, (name, site_id) in enumerate(zip(sites, model.site_ids(list(sites)), strict=True)):
+        body = int(model.model.site_bodyid[site_id]) - 1  # body_names index
+        path = Path(directory) / f"site_{name}.txt"
+        write_text(path, tum_lines(times, site_pos[:, i], xmat[:, body]))
         paths.append(path)
     return paths

@@ -1,13 +1,13 @@
 """Accuracy and cost metrics for tracked motion against simulation ground truth.
 
 Pure functions on arrays: no I/O, no plotting, no Sequence objects. Every quantity carries
-its unit in its name (``_deg``, ``_mm``, ``_px``, ``_mm_s2``, ``_ms``); inputs are SI
+its unit in its name (``_deg``, ``_mm``, ``_px``, ``_mm_per_frame2``, ``_ms``, ...); inputs are SI
 (metres, radians, seconds) as the tracker and the scenes produce them. All positions are
 in the world frame unless a parameter says otherwise. ``T`` is the number of frames,
 ``J`` the number of joint centres (body frame origins of the body model).
 
-Definitions (the same text is in results/METRICS.md)
------------------------------------------------------
+Definitions (results/METRICS.md says which joints and sites each is applied to)
+-------------------------------------------------------------------------------
 Joint-angle error, per tracked joint and frame (:func:`joint_errors`)
     hinge: ``|wrap(q_est − q_true)|`` in degrees, ``wrap`` to [−180°, 180°) so a full
     turn is no error; slide: ``|q_est − q_true|`` in mm; ball and the free root's
@@ -18,12 +18,12 @@ Joint-angle RMSE (:func:`joint_rmse_deg`)
     per joint: ``sqrt(mean_t e_t²)``; overall: ``sqrt(mean_{t,j} e_tj²)`` over every
     angular tracked joint (hinges, balls, the root orientation) and every frame.
 MPJPE (:func:`mpjpe_mm`)
-    ``mean_j |p_est,j − p_true,j|`` per frame, mm, over the joint centres. Pelvis-aligned
-    (:func:`pelvis_aligned_mpjpe_mm`): both skeletons translated so the root body's centre
-    is at the origin before the mean (removes global translation error, keeps orientation
-    error). Procrustes-aligned (:func:`procrustes_mpjpe_mm`): the estimate is mapped by
-    the least-squares similarity transform (rotation, isotropic scale, translation;
-    Umeyama 1991) onto the truth per frame before the mean — the error left in the pose
+    ``mean_j |p_est,j − p_true,j|`` per frame, mm, over the joint centres given.
+    Root-relative (:func:`root_relative`): both skeletons translated so the root body's
+    centre is at the origin first (removes global translation error, keeps orientation
+    error). Procrustes-aligned (:func:`procrustes_mpjpe_mm`): the estimate is mapped by the
+    least-squares similarity transform (rotation, isotropic scale, translation;
+    :func:`umeyama`) onto the truth per frame before the mean — the error left in the pose
     shape only.
 Constrained-site error (:func:`site_error_components_mm`)
     ``e = p_est − p_true`` of a constrained site, mm, split by the unit normals ``n_i`` of
@@ -35,9 +35,24 @@ Constraint violation (:func:`constraint_violation_mm`)
     unsigned distance of the ESTIMATED site to the TRUE locus (``locus.distance``), mm.
 Reprojection error (:func:`reprojection_error_px`)
     ``mean_j |π(p_est,j) − π(p_true,j)|`` per frame in pixels, ``π = Camera.project``.
-Acceleration error (:func:`acceleration_error_mm_s2`)
-    central second differences ``a_t = (p_{t+1} − 2 p_t + p_{t−1}) fps²`` of every joint
-    centre, then ``mean_j |a_est − a_true|``, mm/s²; NaN in the first and last frame.
+Acceleration error (:func:`acceleration_error_mm_per_frame2`)
+    central second differences ``a_t = p_{t+1} − 2 p_t + p_{t−1}`` of every joint centre
+    (per frame², no fps), then ``mean_j |a_est − a_true|``, mm/frame²; NaN in the first and
+    last frame.
+Jitter (:func:`jitter_mm_per_frame3`)
+    third backward differences ``j_t = p_t − 3 p_{t−1} + 3 p_{t−2} − p_{t−3}`` of the
+    ESTIMATED joint centres, then ``mean_j |j_t|``, mm/frame³; NaN in frames 0–2.
+Site sliding (:func:`site_slide_mm_per_frame`)
+    the part tangential to the constraint surfaces of the error in a site's per-frame
+    displacement, ``|P_t((p_est,t − p_est,t−1) − (p_true,t − p_true,t−1))|``, mm/frame,
+    ``P_t`` the projection onto the complement of the constraint normals at frame t.
+Trajectory errors (:func:`umeyama`, :func:`absolute_trajectory_error_mm`,
+:func:`relative_pose_error_mm`)
+    evo's APE (translation part) after a Umeyama SE(3) or Sim(3) alignment of the whole
+    estimated trajectory onto the truth, and RPE (translation part, consecutive pairs
+    ``(t − δ, t)``): ``|R_est,t−δᵀ (p_est,t − p_est,t−δ) − R_true,t−δᵀ (p_true,t −
+    p_true,t−δ)|``, which is the norm of the translation of evo's
+    ``E = (Q_i⁻¹ Q_j)⁻¹ (P_i⁻¹ P_j)``.
 Drift (:func:`first_lost_frame`)
     the error-vs-frame curve itself, and the first frame whose error exceeds a lost-track
     threshold (−1 if never).
@@ -66,12 +81,17 @@ __all__ = [
     "joint_errors",
     "joint_rmse_deg",
     "mpjpe_mm",
-    "pelvis_aligned_mpjpe_mm",
+    "root_relative",
+    "umeyama",
     "procrustes_mpjpe_mm",
     "site_error_components_mm",
     "constraint_violation_mm",
     "reprojection_error_px",
-    "acceleration_error_mm_s2",
+    "acceleration_error_mm_per_frame2",
+    "jitter_mm_per_frame3",
+    "site_slide_mm_per_frame",
+    "absolute_trajectory_error_mm",
+    "relative_pose_error_mm",
     "first_lost_frame",
     "time_per_frame_ms",
     "surface_errors",
@@ -155,20 +175,30 @@ def joint_errors(q_est, q_true, joints: Sequence[tuple[str, str, int]]) -> dict[
         if not 0 <= adr <= a.shape[1] - JOINT_KINDS[kind]:
             raise ValueError(f"joint {name!r} qposadr {adr} is outside qpos of width {a.shape[1]}")
         if kind == "hinge":
-            out[f"{name}_deg"] = np.degrees(np.abs(wrap_angle(a[:, adr] - b[:, adr])))
+            new = {f"{name}_deg": np.degrees(np.abs(wrap_angle(a[:, adr] - b[:, adr])))}
         elif kind == "slide":
-            out[f"{name}_mm"] = _MM * np.abs(a[:, adr] - b[:, adr])
+            new = {f"{name}_mm": _MM * np.abs(a[:, adr] - b[:, adr])}
         elif kind == "ball":
-            out[f"{name}_deg"] = np.degrees(
-                quaternion_angle(a[:, adr : adr + 4], b[:, adr : adr + 4])
-            )
+            new = {
+                f"{name}_deg": np.degrees(
+                    quaternion_angle(a[:, adr : adr + 4], b[:, adr : adr + 4])
+                )
+            }
         else:
-            out[f"{name}_rot_deg"] = np.degrees(
-                quaternion_angle(a[:, adr + 3 : adr + 7], b[:, adr + 3 : adr + 7])
+            new = {
+                f"{name}_rot_deg": np.degrees(
+                    quaternion_angle(a[:, adr + 3 : adr + 7], b[:, adr + 3 : adr + 7])
+                ),
+                f"{name}_trans_mm": _MM
+                * np.linalg.norm(a[:, adr : adr + 3] - b[:, adr : adr + 3], axis=1),
+            }
+        clash = sorted(set(new) & set(out))
+        if clash:
+            raise ValueError(
+                f"joint {name!r} ({kind}) gives the error key(s) {clash} another joint already "
+                "gave (e.g. a hinge 'x_rot' and a free joint 'x'); rename one of the joints"
             )
-            out[f"{name}_trans_mm"] = _MM * np.linalg.norm(
-                a[:, adr : adr + 3] - b[:, adr : adr + 3], axis=1
-            )
+        out.update(new)
     return out
 
 
@@ -211,36 +241,74 @@ def mpjpe_mm(est, true) -> np.ndarray:
     return _MM * np.linalg.norm(est - true, axis=2).mean(axis=1)
 
 
-def pelvis_aligned_mpjpe_mm(est, true, root: int = 0) -> np.ndarray:
-    """MPJPE after translating both skeletons so joint centre ``root`` is at the origin, mm.
+def root_relative(positions, root: int) -> np.ndarray:
+    """Joint centres with joint centre ``root`` moved to the origin in every frame.
 
     Parameters
     ----------
-    est, true : ndarray of shape (T, J, 3)
+    positions : ndarray of shape (T, J, 3)
         Joint centres, metres, world frame.
     root : int
         Index of the root (pelvis) joint centre.
 
     Returns
     -------
-    ndarray of shape (T,)
+    ndarray of shape (T, J, 3)
+        ``p_j − p_root``, metres (the root row is 0).
     """
-    est, true = _positions(est, true)
-    return mpjpe_mm(est - est[:, root : root + 1], true - true[:, root : root + 1])
+    p = np.asarray(positions, dtype=float)
+    if p.ndim != 3 or p.shape[2] != 3:
+        raise ValueError(f"positions must have shape (T, J, 3); got {p.shape}")
+    if not 0 <= root < p.shape[1]:
+        raise ValueError(f"root {root} is not a joint index of positions with J={p.shape[1]}")
+    return p - p[:, root : root + 1]
 
 
-def _umeyama(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """``src`` (J, 3) mapped by the least-squares similarity transform onto ``dst``."""
+def umeyama(src, dst, *, with_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """The least-squares similarity (or rigid) transform taking points ``src`` onto ``dst``.
+
+    Minimises ``sum_i |dst_i − (s R src_i + t)|²`` (Umeyama 1991, eqs. 34–43, the same
+    computation as evo's ``geometry.umeyama_alignment``): ``Σ = (1/n) Σ_i (dst_i − μ_d)
+    (src_i − μ_s)ᵀ = U D Vᵀ``, ``R = U S Vᵀ`` with ``S = diag(1, 1, det(U)det(V))`` (no
+    reflection), ``s = tr(D S) / σ²_src`` (1 without scale), ``t = μ_d − s R μ_s``.
+
+    Parameters
+    ----------
+    src, dst : ndarray of shape (n, 3)
+        Corresponding points (any unit, the same in both).
+    with_scale : bool
+        Estimate the scale (Sim(3)); otherwise ``s = 1`` (SE(3)).
+
+    Returns
+    -------
+    rot : ndarray of shape (3, 3)
+    trans : ndarray of shape (3,)
+    scale : float
+
+    Raises
+    ------
+    ValueError
+        If fewer than two singular values of ``Σ`` exceed machine epsilon (evo's test): the
+        points are collinear or all equal and the rotation is not determined.
+    """
+    src, dst = _same_shape(src, dst, "src", "dst")
+    if src.ndim != 2 or src.shape[1] != 3:
+        raise ValueError(f"src and dst must have shape (n, 3); got {src.shape}")
     mu_s, mu_d = src.mean(0), dst.mean(0)
     xs, xd = src - mu_s, dst - mu_d
-    u, s, vt = np.linalg.svd(xd.T @ xs / len(src))
-    d = np.ones(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:
-        d[-1] = -1.0
-    rot = u @ np.diag(d) @ vt
-    var_s = np.mean(np.sum(xs**2, axis=1))
-    scale = float(np.sum(s * d) / var_s) if var_s > 0 else 1.0
-    return scale * xs @ rot.T + mu_d
+    u, d, vt = np.linalg.svd(xd.T @ xs / len(src))  # eq. 38
+    if np.count_nonzero(d > np.finfo(float).eps) < 2:
+        raise ValueError(
+            "umeyama: degenerate point sets (collinear or all equal); the alignment is not "
+            "determined — use a trajectory that moves in at least two directions"
+        )
+    sign = np.ones(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:  # eq. 43
+        sign[-1] = -1.0
+    rot = u @ np.diag(sign) @ vt  # eq. 40
+    var_s = np.mean(np.sum(xs**2, axis=1))  # eq. 36
+    scale = float(np.sum(d * sign) / var_s) if with_scale else 1.0  # eq. 42
+    return rot, mu_d - scale * rot @ mu_s, scale  # eq. 41
 
 
 def procrustes_mpjpe_mm(est, true) -> np.ndarray:
@@ -260,8 +328,38 @@ def procrustes_mpjpe_mm(est, true) -> np.ndarray:
     ok = np.all(np.isfinite(est), axis=(1, 2)) & np.all(np.isfinite(true), axis=(1, 2))
     aligned = np.full_like(est, np.nan)
     for i in np.flatnonzero(ok):
-        aligned[i] = _umeyama(est[i], true[i])
+        rot, trans, scale = umeyama(est[i], true[i], with_scale=True)
+        aligned[i] = scale * est[i] @ rot.T + trans
     return mpjpe_mm(aligned, true)
+
+
+def _normal_basis(normals: np.ndarray) -> np.ndarray:
+    """Orthonormal columns (3, r) spanning the given normals (k, 3)."""
+    basis, sv, _ = np.linalg.svd(normals.T, full_matrices=False)
+    return basis[:, sv > 1e-9 * max(sv.max(), 1e-300)]
+
+
+def _as_normals(normals, t: int) -> np.ndarray:
+    n = np.asarray(normals, dtype=float)
+    if n.ndim == 2:
+        n = n[:, None, :]
+    if n.ndim != 3 or n.shape[0] != t or n.shape[2] != 3:
+        raise ValueError(f"normals must have shape (T, k, 3) with T={t}; got {n.shape}")
+    return n
+
+
+def _normal_part_mm(e_mm: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Norm of each row of ``e_mm`` (T, 3) projected onto the span of its normals (T, k, 3)."""
+    return np.array([np.linalg.norm(_normal_basis(n).T @ e) for e, n in zip(e_mm, normals)])
+
+
+def _split_mm(vectors_m: np.ndarray, normals) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Norms (T,) in mm of vectors (T, 3) in metres: total, the part in the span of the
+    normals (T, k, 3) and the part orthogonal to it (``normal² + parallel² = total²``)."""
+    e = _MM * vectors_m
+    normal = _normal_part_mm(e, _as_normals(normals, len(e)))
+    total = np.linalg.norm(e, axis=1)
+    return total, normal, np.sqrt(np.maximum(total**2 - normal**2, 0.0))
 
 
 def site_error_components_mm(est, true, normals) -> dict[str, np.ndarray]:
@@ -283,19 +381,7 @@ def site_error_components_mm(est, true, normals) -> dict[str, np.ndarray]:
     est, true = _same_shape(est, true, "est", "true")
     if est.ndim != 2 or est.shape[1] != 3:
         raise ValueError(f"site positions must have shape (T, 3); got {est.shape}")
-    n = np.asarray(normals, dtype=float)
-    if n.ndim == 2:
-        n = n[:, None, :]
-    if n.ndim != 3 or n.shape[0] != len(est) or n.shape[2] != 3:
-        raise ValueError(f"normals must have shape (T, k, 3) with T={len(est)}; got {n.shape}")
-    e = _MM * (est - true)
-    normal = np.empty(len(e))
-    for i, (ei, ni) in enumerate(zip(e, n, strict=True)):
-        basis, sv, _ = np.linalg.svd(ni.T, full_matrices=False)  # columns span the normals
-        basis = basis[:, sv > 1e-9 * max(sv.max(), 1e-300)]
-        normal[i] = np.linalg.norm(basis.T @ ei)
-    total = np.linalg.norm(e, axis=1)
-    parallel = np.sqrt(np.maximum(total**2 - normal**2, 0.0))
+    total, normal, parallel = _split_mm(est - true, normals)
     return {"total_mm": total, "normal_mm": normal, "parallel_mm": parallel}
 
 
@@ -339,28 +425,148 @@ def reprojection_error_px(est, true, camera) -> np.ndarray:
     return np.linalg.norm(uv_e - uv_t, axis=2).mean(axis=1)
 
 
-def acceleration_error_mm_s2(est, true, fps: float) -> np.ndarray:
-    """Mean per-joint error of the second-difference acceleration, mm/s².
+def acceleration_error_mm_per_frame2(est, true) -> np.ndarray:
+    """Mean per-joint error of the second-difference acceleration, mm/frame².
 
     Parameters
     ----------
     est, true : ndarray of shape (T, J, 3)
-        Joint centres, metres, world frame, sampled at ``fps``.
-    fps : float
-        Frames per second (> 0).
+        Joint centres, metres (root-relative for the field's acceleration error).
 
     Returns
     -------
     ndarray of shape (T,)
-        NaN at the first and last frame (no central difference there).
+        ``mean_j |(p_{t+1} − 2p_t + p_{t−1})_est − (…)_true|`` in mm per frame²; NaN at the
+        first and last frame (no central difference there).
     """
     est, true = _positions(est, true)
-    if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number; got {fps!r}")
     out = np.full(len(est), np.nan)
     if len(est) >= 3:
         acc = (est[2:] - 2 * est[1:-1] + est[:-2]) - (true[2:] - 2 * true[1:-1] + true[:-2])
-        out[1:-1] = _MM * fps**2 * np.linalg.norm(acc, axis=2).mean(axis=1)
+        out[1:-1] = _MM * np.linalg.norm(acc, axis=2).mean(axis=1)
+    return out
+
+
+def jitter_mm_per_frame3(est) -> np.ndarray:
+    """Mean per-joint norm of the third difference (jerk) of estimated joint centres.
+
+    Parameters
+    ----------
+    est : ndarray of shape (T, J, 3)
+        Joint centres, metres.
+
+    Returns
+    -------
+    ndarray of shape (T,)
+        ``mean_j |p_t − 3p_{t−1} + 3p_{t−2} − p_{t−3}|`` in mm per frame³; NaN in frames 0–2.
+    """
+    p = np.asarray(est, dtype=float)
+    if p.ndim != 3 or p.shape[2] != 3:
+        raise ValueError(f"est must have shape (T, J, 3); got {p.shape}")
+    out = np.full(len(p), np.nan)
+    if len(p) >= 4:
+        jerk = p[3:] - 3 * p[2:-1] + 3 * p[1:-2] - p[:-3]
+        out[3:] = _MM * np.linalg.norm(jerk, axis=2).mean(axis=1)
+    return out
+
+
+def site_slide_mm_per_frame(est, true, normals) -> np.ndarray:
+    """Sliding of a constrained site along its surface relative to the true motion, mm/frame.
+
+    Parameters
+    ----------
+    est, true : ndarray of shape (T, 3)
+        Estimated and true site positions, metres, world frame.
+    normals : ndarray of shape (T, k, 3) or (T, 3)
+        Normals of the site's constraint surfaces at the TRUE site position.
+
+    Returns
+    -------
+    ndarray of shape (T,)
+        ``|P_t((p_est,t − p_est,t−1) − (p_true,t − p_true,t−1))|``, ``P_t`` the projection
+        onto the complement of the normals of frame t; NaN at frame 0. For a site at rest in
+        the truth (a planted foot) it is the tangential speed of the estimated site.
+    """
+    est, true = _same_shape(est, true, "est", "true")
+    if est.ndim != 2 or est.shape[1] != 3:
+        raise ValueError(f"site positions must have shape (T, 3); got {est.shape}")
+    n = _as_normals(normals, len(est))
+    out = np.full(len(est), np.nan)
+    if len(est) >= 2:
+        out[1:] = _split_mm(np.diff(est, axis=0) - np.diff(true, axis=0), n[1:])[2]
+    return out
+
+
+def absolute_trajectory_error_mm(est, true, *, with_scale: bool) -> np.ndarray:
+    """evo's APE (translation part) of a point trajectory after Umeyama alignment, mm.
+
+    The whole estimated trajectory is mapped by the least-squares SE(3) (``with_scale``
+    False) or Sim(3) transform onto the true one (:func:`umeyama`, over the frames where both
+    are finite), then ``|p_true,t − (s R p_est,t + t)|`` per frame. ATE is the RMSE of it.
+
+    Parameters
+    ----------
+    est, true : ndarray of shape (T, 3)
+        Estimated and true positions, metres, world frame.
+    with_scale : bool
+
+    Returns
+    -------
+    ndarray of shape (T,)
+        NaN where a position is not finite, and everywhere when the true and estimated
+        points do not determine the alignment (:func:`umeyama` raises for them).
+    """
+    est, true = _same_shape(est, true, "est", "true")
+    if est.ndim != 2 or est.shape[1] != 3:
+        raise ValueError(f"positions must have shape (T, 3); got {est.shape}")
+    ok = np.all(np.isfinite(est), axis=1) & np.all(np.isfinite(true), axis=1)
+    out = np.full(len(est), np.nan)
+    if ok.sum() < 3:
+        return out
+    try:
+        rot, trans, scale = umeyama(est[ok], true[ok], with_scale=with_scale)
+    except ValueError:
+        return out
+    out[ok] = _MM * np.linalg.norm(true[ok] - (scale * est[ok] @ rot.T + trans), axis=1)
+    return out
+
+
+def relative_pose_error_mm(est_pos, est_rot, true_pos, true_rot, *, delta: int = 1) -> np.ndarray:
+    """evo's RPE (translation part) over consecutive pose pairs ``(t − delta, t)``, mm.
+
+    With poses ``P`` (estimate) and ``Q`` (truth), evo's error pose is
+    ``E = (Q_i⁻¹ Q_j)⁻¹ (P_i⁻¹ P_j)`` and the error ``|trans(E)|``, which equals
+    ``|R_P,iᵀ (p_j − p_i) − R_Q,iᵀ (q_j − q_i)|``: the difference of the two relative
+    motions, each in its own frame at ``i``. No alignment (RPE is invariant to a rigid one).
+
+    Parameters
+    ----------
+    est_pos, true_pos : ndarray of shape (T, 3)
+        Positions, metres, world frame.
+    est_rot, true_rot : ndarray of shape (T, 3, 3)
+        Orientations, frame-to-world rotation matrices.
+    delta : int
+        Pair distance in frames (≥ 1).
+
+    Returns
+    -------
+    ndarray of shape (T,)
+        The error of pair ``(t − delta, t)`` at frame t; NaN in the first ``delta`` frames
+        and where a pose is not finite.
+    """
+    p, q = _same_shape(est_pos, true_pos, "est_pos", "true_pos")
+    rp, rq = _same_shape(est_rot, true_rot, "est_rot", "true_rot")
+    if p.ndim != 2 or p.shape[1] != 3 or rp.shape != (len(p), 3, 3):
+        raise ValueError(
+            f"positions must have shape (T, 3) and rotations (T, 3, 3); got {p.shape}, {rp.shape}"
+        )
+    if not (isinstance(delta, (int, np.integer)) and delta >= 1):
+        raise ValueError(f"delta must be a positive number of frames; got {delta!r}")
+    out = np.full(len(p), np.nan)
+    if len(p) > delta:
+        rel_p = np.einsum("tji,tj->ti", rp[:-delta], p[delta:] - p[:-delta])
+        rel_q = np.einsum("tji,tj->ti", rq[:-delta], q[delta:] - q[:-delta])
+        out[delta:] = _MM * np.linalg.norm(rel_p - rel_q, axis=1)
     return out
 
 

@@ -7,7 +7,7 @@ Layout of ``results/<scene>/``::
     surfaces.csv      per-round errors of estimated surfaces (if any method estimated one)
     run.json          config, seed, package versions, git commit, machine, wall time
     trajectories/<method>_qpos.csv, trajectories/truth_qpos.csv
-    trajectories/tum/<method>/<body>.txt (and tum/truth/)
+    trajectories/tum/<method>/<body>.txt, site_<site>.txt (and tum/truth/)
     fig_overlays.png (default tracker), fig_overlays_paper.png (the literal method),
     fig_chronophotograph.png, fig_error_vs_frame.png, fig_site.png
 """
@@ -26,6 +26,7 @@ from experiments import figures as F
 from experiments.evaluate import body_trajectory, truth_of
 from experiments.export import write_qpos_csv, write_tum
 from experiments.io import save_figure, write_csv, write_text
+from experiments.methods import site_groups
 from geotrack.surfaces import Curve, Cylinder, Plane
 
 __all__ = [
@@ -41,8 +42,9 @@ SUMMARY_COLUMNS = [
     "method",
     "joint_rmse_deg",
     "mpjpe_mm",
-    "mpjpe_moving_mm",
-    "mpjpe_pa_mm",
+    "mpjpe_root_rel_mm",
+    "pa_mpjpe_mm",
+    "accel_err_mm_per_frame2",
     "reproj_px",
     "site_err_mm",
     "site_normal_mm",
@@ -99,12 +101,14 @@ def write_tables(out: Path, scene: str, results: Mapping, config: dict) -> pd.Da
 
 
 def write_trajectories(out: Path, seq, model, results: Mapping) -> None:
+    """qpos CSVs and TUM files (bodies and constrained sites) of the truth and every method."""
     d = out / "trajectories"
+    sites = list(site_groups(seq.constraints))
     write_qpos_csv(d / "truth_qpos.csv", model, seq.qpos, seq.fps)
-    write_tum(d / "tum" / "truth", model, seq.qpos, seq.fps)
+    write_tum(d / "tum" / "truth", model, seq.qpos, seq.fps, sites)
     for name, r in results.items():
         write_qpos_csv(d / f"{name}_qpos.csv", model, r.output.qpos, seq.fps)
-        write_tum(d / "tum" / name, model, r.output.qpos, seq.fps)
+        write_tum(d / "tum" / name, model, r.output.qpos, seq.fps, sites)
 
 
 def _pick(results: Mapping, preferred) -> list[str]:

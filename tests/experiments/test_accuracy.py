@@ -66,10 +66,10 @@ def test_door_constraints_beat_gradient_only(door):
     assert grad["site_violation_mm"] / cons["site_violation_mm"] > 100.0
     # measured: joint-angle RMSE 1.19 deg vs 0.350 deg → ratio 3.4 (range 3.4–7.5)
     assert grad["joint_rmse_deg"] / cons["joint_rmse_deg"] > 2.2
-    # measured: MPJPE of the moving bodies (spine, arms) 0.251 mm vs 0.252 mm: in 40 frames
+    # measured: MPJPE (of the moving bodies: spine, arms) 0.251 mm vs 0.252 mm: in 40 frames
     # the door has only started to open and both track the joint centres to < 1 mm, so
     # there is no factor to expect yet; the constraint must not make them worse
-    assert cons["mpjpe_moving_mm"] < 1.2 * grad["mpjpe_moving_mm"]
+    assert cons["mpjpe_mm"] < 1.2 * grad["mpjpe_mm"]
 
 
 def test_door_constrained_absolute_bounds(door):
@@ -77,5 +77,5 @@ def test_door_constrained_absolute_bounds(door):
     assert cons["site_err_mm"] < 0.29  # measured 0.143 mm (range 0.104–0.194)
     assert cons["site_violation_mm"] < 0.02  # measured 0.0016 mm (range 0.0016–0.0116)
     assert cons["joint_rmse_deg"] < 0.53  # measured 0.350 deg (range 0.201–0.350)
-    assert cons["mpjpe_moving_mm"] < 0.4  # measured 0.252 mm (range 0.154–0.263)
+    assert cons["mpjpe_mm"] < 0.4  # measured 0.252 mm (range 0.154–0.263)
     assert cons["lost_frame"] == -1

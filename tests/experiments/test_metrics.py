@@ -75,16 +75,21 @@ def test_joint_rmse_per_joint_and_overall():
     assert overall == pytest.approx(np.sqrt(25.0 / 4))  # (9 + 16 + 0 + 0) / 4
 
 
-def test_mpjpe_and_pelvis_alignment():
+def test_mpjpe_and_root_relative():
     true = np.zeros((1, 2, 3))
     true[0, 1] = [1.0, 0.0, 0.0]
     est = true + np.array([0.01, 0.0, 0.0])  # whole body shifted by 10 mm
     np.testing.assert_allclose(m.mpjpe_mm(est, true), [10.0])
-    np.testing.assert_allclose(m.pelvis_aligned_mpjpe_mm(est, true), [0.0], atol=1e-12)
+    rel = m.mpjpe_mm(m.root_relative(est, 0), m.root_relative(true, 0))
+    np.testing.assert_allclose(rel, [0.0], atol=1e-12)
     est2 = true.copy()
     est2[0, 1] = [1.0, 0.006, 0.008]  # one joint off by 10 mm
     np.testing.assert_allclose(m.mpjpe_mm(est2, true), [5.0])
-    np.testing.assert_allclose(m.pelvis_aligned_mpjpe_mm(est2, true), [5.0])
+    # root-relative over the non-root joint only: the field's convention
+    rel = m.mpjpe_mm(m.root_relative(est2, 0)[:, 1:], m.root_relative(true, 0)[:, 1:])
+    np.testing.assert_allclose(rel, [10.0])
+    with pytest.raises(ValueError, match="root 2"):
+        m.root_relative(true, 2)
 
 
 def test_procrustes_removes_similarity_transform_exactly():
@@ -139,19 +144,111 @@ def test_reprojection_error_px():
     np.testing.assert_allclose(m.reprojection_error_px(est, true, cam), [1.0], atol=1e-12)
 
 
-def test_acceleration_error_uses_second_differences_at_fps():
-    t = np.arange(5) / 10.0  # fps 10
+def test_acceleration_error_is_the_second_difference_per_frame():
+    f = np.arange(5.0)
     true = np.zeros((5, 1, 3))
     est = np.zeros((5, 1, 3))
-    est[:, 0, 0] = 0.5 * 2.0 * t**2  # constant 2 m/s² along x
-    out = m.acceleration_error_mm_s2(est, true, fps=10.0)
+    est[:, 0, 0] = 0.5 * 0.004 * f**2  # 4 mm/frame² along x
+    out = m.acceleration_error_mm_per_frame2(est, true)
     assert np.isnan(out[0]) and np.isnan(out[-1])
-    np.testing.assert_allclose(out[1:-1], 2000.0, rtol=1e-9)
+    np.testing.assert_allclose(out[1:-1], 4.0, rtol=1e-9)
     # a constant-velocity error has no acceleration error
-    est[:, 0, 0] = 3.0 * t
-    np.testing.assert_allclose(m.acceleration_error_mm_s2(est, true, 10.0)[1:-1], 0.0, atol=1e-9)
-    with pytest.raises(ValueError, match="fps"):
-        m.acceleration_error_mm_s2(est, true, 0.0)
+    est[:, 0, 0] = 0.003 * f
+    np.testing.assert_allclose(m.acceleration_error_mm_per_frame2(est, true)[1:-1], 0.0, atol=1e-9)
+
+
+def test_jitter_is_the_third_difference_of_the_estimate():
+    f = np.arange(6.0)
+    est = np.zeros((6, 2, 3))
+    est[:, 0, 2] = 0.002 * f**3 / 6  # jerk 2 mm/frame³ on one of two joints
+    est[:, 1, 0] = 0.5 * 0.01 * f**2  # constant acceleration: no jerk
+    out = m.jitter_mm_per_frame3(est)
+    assert np.all(np.isnan(out[:3]))
+    np.testing.assert_allclose(out[3:], 1.0, rtol=1e-9)  # mean over the two joints
+
+
+def test_site_slide_is_the_tangential_velocity_error():
+    # truth glides along x on the plane z = 0; the estimate also moves 3 mm in y and 4 mm in
+    # z per frame: only the y part slides along the surface
+    f = np.arange(4.0)[:, None]
+    true = f * np.array([[0.01, 0.0, 0.0]])
+    est = true + f * np.array([[0.0, 0.003, 0.004]])
+    up = np.tile([0.0, 0.0, 1.0], (4, 1))
+    out = m.site_slide_mm_per_frame(est, true, up)
+    assert np.isnan(out[0])
+    np.testing.assert_allclose(out[1:], 3.0, rtol=1e-9)
+    # a site at rest in the truth (a planted foot): its own tangential speed
+    rest = np.zeros((4, 3))
+    np.testing.assert_allclose(m.site_slide_mm_per_frame(est - true, rest, up)[1:], 3.0)
+
+
+def _rot_z(angle_rad: float) -> np.ndarray:
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_umeyama_recovers_rigid_and_similarity_transforms():
+    rng = np.random.default_rng(1234)
+    src = rng.normal(size=(20, 3))
+    rot, trans = _rot_z(0.4), np.array([1.0, -2.0, 0.5])
+    r, t, s = m.umeyama(src, src @ rot.T + trans, with_scale=False)
+    np.testing.assert_allclose(r, rot, atol=1e-12)
+    np.testing.assert_allclose(t, trans, atol=1e-12)
+    assert s == 1.0
+    r, t, s = m.umeyama(src, 2.5 * src @ rot.T + trans, with_scale=True)
+    assert s == pytest.approx(2.5)
+    np.testing.assert_allclose(r, rot, atol=1e-12)
+    line = np.outer(np.arange(5.0), [1.0, 2.0, 0.0])  # collinear: rotation about it is free
+    with pytest.raises(ValueError, match="degenerate"):
+        m.umeyama(line, line, with_scale=False)
+
+
+def test_ate_removes_the_alignment_and_only_sim3_removes_scale():
+    rng = np.random.default_rng(1234)
+    true = rng.normal(size=(30, 3))
+    est = 1.1 * true @ _rot_z(0.3).T + np.array([0.2, 0.0, -0.1])
+    se3 = m.absolute_trajectory_error_mm(est, true, with_scale=False)
+    sim3 = m.absolute_trajectory_error_mm(est, true, with_scale=True)
+    np.testing.assert_allclose(sim3, 0.0, atol=1e-9)
+    assert np.sqrt(np.mean(se3**2)) > 10.0  # a 10 % scale error is left after SE(3)
+    # a 5 mm error on one pose of an otherwise exact trajectory: the alignment spreads it,
+    # the RMSE over frames can only shrink (Umeyama minimises the sum of squares)
+    est = true.copy()
+    est[7] += [0.005, 0.0, 0.0]
+    se3 = m.absolute_trajectory_error_mm(est, true, with_scale=False)
+    assert 0 < np.sqrt(np.mean(se3**2)) <= 5.0 / np.sqrt(30)
+    est[3] = np.nan  # left out of the alignment and NaN in the result
+    out = m.absolute_trajectory_error_mm(est, true, with_scale=False)
+    assert np.isnan(out[3]) and np.all(np.isfinite(np.delete(out, 3)))
+    still = np.zeros((30, 3))  # a trajectory at rest does not determine the alignment
+    assert np.all(np.isnan(m.absolute_trajectory_error_mm(est, still, with_scale=False)))
+
+
+def test_rpe_compares_relative_motions_in_their_own_frames():
+    t = 4
+    true_pos = np.outer(np.arange(t), [0.01, 0.0, 0.0])  # 10 mm/frame along world x
+    true_rot = np.tile(np.eye(3), (t, 1, 1))
+    # the estimate is the truth seen from a frame turned 90° about z and moved: no error
+    rot = _rot_z(np.pi / 2)
+    est_pos = true_pos @ rot.T + np.array([1.0, 2.0, 3.0])
+    est_rot = np.einsum("ij,tjk->tik", rot, true_rot)
+    out = m.relative_pose_error_mm(est_pos, est_rot, true_pos, true_rot)
+    assert np.isnan(out[0])
+    np.testing.assert_allclose(out[1:], 0.0, atol=1e-9)
+    # the same positions but an orientation turned by 90° about z: the 10 mm step is seen
+    # along local −y instead of +x, |(0, −10) − (10, 0)| = 10√2 mm
+    bad_rot = np.tile(_rot_z(np.pi / 2), (t, 1, 1))
+    out = m.relative_pose_error_mm(true_pos, bad_rot, true_pos, true_rot)
+    np.testing.assert_allclose(out[1:], 10.0 * np.sqrt(2.0), rtol=1e-9)
+    with pytest.raises(ValueError, match="delta"):
+        m.relative_pose_error_mm(true_pos, true_rot, true_pos, true_rot, delta=0)
+
+
+def test_joint_errors_refuses_colliding_names():
+    q = np.zeros((1, 8))
+    q[:, 3] = 1.0
+    with pytest.raises(ValueError, match="rename one of the joints"):
+        m.joint_errors(q, q, [("spine", "free", 0), ("spine_rot", "hinge", 7)])
 
 
 def test_first_lost_frame():

@@ -18,15 +18,15 @@ from .conftest import SHIFT_M, T
 def test_metrics_of_oracles_and_written_files(sequence, oracles, tmp_path):
     res = run_scene(sequence, methods=oracles, out=tmp_path, progress=False)
     exact, shifted = res.row("oracle-truth"), res.row("oracle-shift")
-    for key in ("joint_rmse_deg", "mpjpe_mm", "mpjpe_pa_mm", "reproj_px", "site_err_mm"):
+    for key in ("joint_rmse_deg", "mpjpe_mm", "pa_mpjpe_mm", "reproj_px", "site_err_mm"):
         assert exact[key] == pytest.approx(0.0, abs=1e-9), key
     assert shifted["mpjpe_mm"] == pytest.approx(10.0)
-    assert shifted["mpjpe_pelvis_mm"] == pytest.approx(0.0, abs=1e-9)
-    assert shifted["mpjpe_pa_mm"] == pytest.approx(0.0, abs=1e-6)
+    assert shifted["mpjpe_root_rel_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert shifted["pa_mpjpe_mm"] == pytest.approx(0.0, abs=1e-6)
     assert shifted["root_trans_rmse_mm"] == pytest.approx(10.0)
     assert shifted["joint_rmse_deg"] == pytest.approx(0.0, abs=1e-9)
     assert shifted["site_err_mm"] == pytest.approx(10.0)
-    assert shifted["accel_err_mm_s2"] == pytest.approx(0.0, abs=1e-6)  # constant offset
+    assert shifted["accel_err_mm_per_frame2"] == pytest.approx(0.0, abs=1e-6)  # constant offset
     assert shifted["time_ms_median"] == pytest.approx(4.0)
     assert shifted["lost_frame"] == -1
     # reprojection: 10 mm at depth ~4 m with f = 60 px → ~0.15 px
@@ -138,7 +138,7 @@ def test_a_method_that_fails_at_a_frame_is_lost_there(sequence, tmp_path):
         del registry.METHODS["oracle-fail"]
     f = res.methods["oracle-fail"].frames
     np.testing.assert_allclose(f["mpjpe_mm"][:3], 0.0, atol=1e-9)
-    assert f["mpjpe_mm"][3:].isna().all() and f["mpjpe_pa_mm"][3:].isna().all()
+    assert f["mpjpe_mm"][3:].isna().all() and f["pa_mpjpe_mm"][3:].isna().all()
     assert res.row("oracle-fail")["lost_frame"] == 3
 
 
