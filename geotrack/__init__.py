@@ -40,8 +40,11 @@ from geotrack.surfaces import (  # noqa: E402
     locus_to_dict,
 )
 from geotrack.tracker import (  # noqa: E402
+    ISSUES,
     FrameDiagnostics,
+    FrameResult,
     FrameStatus,
+    Tracker,
     TrackerOptions,
     TrackResult,
     TrackStatus,
@@ -62,6 +65,9 @@ __all__ = [
     "locus_to_dict",
     "locus_from_dict",
     "track",
+    "Tracker",
+    "FrameResult",
+    "ISSUES",
     "TrackerOptions",
     "TrackResult",
     "FrameDiagnostics",

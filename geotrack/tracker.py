@@ -317,6 +317,10 @@ class FrameDiagnostics:
         (NaN without constraints)
     active_limits : tuple of str, joints held at a limit by the last solve
     rekeyed : tuple of str, bodies re-keyed after this frame
+    uncertainty_m : float, standard deviation of the body origins' positions implied by
+        the last solve (robust residual scale², inverse normal matrix), metres, mean over
+        the bodies that move
+    site_uncertainty_m : float, the same for the constrained sites (largest), metres
     """
 
     iterations: int
@@ -335,6 +339,8 @@ class FrameDiagnostics:
     image_pull_px: float = float("nan")
     active_limits: tuple = ()
     rekeyed: tuple = ()
+    uncertainty_m: float = float("nan")
+    site_uncertainty_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -720,6 +726,8 @@ class Tracker:
             image_pull_px=fit["pull_px"],
             active_limits=fit["active_limits"],
             rekeyed=rekeyed,
+            uncertainty_m=fit["sigma"],
+            site_uncertainty_m=fit["site_sigma"],
         )
         return FrameResult(self.index, q.copy(), diag)
 
@@ -877,6 +885,8 @@ class Tracker:
             self.gain = [g for g, _ in reversed(gains)]
             self.offset = [o for _, o in reversed(gains)]
         out = self._evidence(stacks, tpl, q, M_pix, mu, A)
+        out.update(self._uncertainty(q, M, jacp, out["sigma_r"]))
+        self._debug = (M, out["sigma_r"], tpl, A, rho, jacp)
         if out["n_used"] < opt.min_points_fraction * self._n_first:
             issues.append("few_points")  # occluded, or the model left the image
         if out["texture"] < opt.min_texture * self._texture_first:
@@ -912,6 +922,8 @@ class Tracker:
             pull_px=float("nan"),
             active_limits=(),
             mismatch=np.zeros(nbody, bool),
+            sigma=float("nan"),
+            site_sigma=float("nan"),
         )
 
     def _evidence(self, stacks, tpl: _Template, q, M_pix, mu, A_last) -> dict:
@@ -959,6 +971,7 @@ class Tracker:
         mismatch = valid & (ncc_b < opt.degraded_ncc)
         pull = self._image_pull(q, M_pix, mu, A_last, rho * r) if self.constraints else np.nan
         return dict(
+            sigma_r=1.4826 * float(np.median(np.abs(r[ok]))) if n_used else float("nan"),
             residual=residual,
             n_used=n_used,
             inliers=inliers,
@@ -969,6 +982,28 @@ class Tracker:
             mismatch=mismatch,
             pull_px=pull,
         )
+
+    def _uncertainty(self, q, M, jacp, sigma_r) -> dict:
+        """Position standard deviations implied by the normal matrix M of the last solve:
+        body origins (mean over moving bodies) and constrained sites (largest), metres."""
+        try:
+            factor = scipy.linalg.cho_factor(M)
+        except (np.linalg.LinAlgError, ValueError):
+            return dict(sigma=float("nan"), site_sigma=float("nan"))
+
+        def sd(J):  # (k, 3, n) -> (k,) largest-axis standard deviation
+            X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)
+            cov = (J.reshape(-1, J.shape[2]) @ X).reshape(len(J), 3, len(J), 3)
+            cov = cov[np.arange(len(J)), :, np.arange(len(J)), :]
+            return sigma_r * np.sqrt(np.linalg.eigvalsh(cov)[:, -1].clip(0))
+
+        moving = np.flatnonzero(self._movable)
+        sigma = float(np.mean(sd(jacp[moving]))) if len(moving) else float("nan")
+        site = float("nan")
+        if self.constraints:
+            _, jac = self.body.site_jacobians(q, [c.site for c in self.constraints])
+            site = float(np.max(sd(jac)))
+        return dict(sigma=sigma, site_sigma=site)
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
         """Pixels a constrained site would move if the image alone took one more
