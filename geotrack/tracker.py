@@ -539,11 +539,8 @@ class Tracker:
     def _choose_resolution(self, q) -> None:
         """Render stride and thinning grid from a full-resolution render at ``q``."""
         opt = self.opt
-        r = ModelRenderer(self.body, self.camera)
-        try:
-            geom, _ = r.geoms_and_depth(q)
-        finally:
-            r.close()
+        self.renderer = ModelRenderer(self.body, self.camera)
+        geom, _ = self.renderer.geoms_and_depth(q)
         keep = eroded_labels(geom, opt.erosion_px)
         n = int(keep.sum())
         overall = max(opt.point_stride, int(np.ceil(np.sqrt(n / opt.max_points))))
@@ -558,7 +555,7 @@ class Tracker:
                 stride = max(stride, opt.point_stride)
         self.stride = stride
         self.rcam = stride_camera(self.camera, stride)
-        self.renderer = ModelRenderer(self.body, self.rcam)
+        self.renderer.set_camera(self.rcam)
         # the grid, in render pixels, that thins the whole model to about max_points
         self._grid = max(1, int(round(overall / stride))) if opt.min_body_points > 0 else 1
 
@@ -603,8 +600,10 @@ class Tracker:
             for st, cam in zip(stacks, self.levels, strict=True)
         ]
 
-    def _new_template(self, stacks, q, bodies=None) -> _Template:
-        points, grid, uv = self._select(q, bodies)
+    def _new_template(self, stacks, q, bodies=None, rendered_at=None) -> _Template:
+        """Points (from the render at ``rendered_at``, default ``q``) with the brightness
+        of ``stacks`` where they project at ``q``."""
+        points, grid, uv = self._select(q if rendered_at is None else rendered_at, bodies)
         return _Template(
             points, self._sample_levels(stacks, q, points), [None] * len(self.levels), grid, uv
         )
@@ -649,9 +648,13 @@ class Tracker:
             return tpl
         return self._finish(_Template.concatenate([tpl, new.subset(fresh)], len(self.levels)))
 
-    def _rekey(self, tpl: _Template, stacks, q, bodies: np.ndarray) -> _Template:
-        """Replace the points of ``bodies`` ((nbody,) bool) by points of this frame at q."""
-        new = self._new_template(stacks, q, bodies)
+    def _rekey(self, tpl: _Template, stacks, q, q_pred, bodies: np.ndarray) -> _Template:
+        """Replace the points of ``bodies`` ((nbody,) bool) by points of this frame at q.
+
+        The points come from the render at the prediction (this frame's visibility
+        render): body-local surface points do not depend on the pose they were found at,
+        and the erosion keeps them off the silhouettes that moved since."""
+        new = self._new_template(stacks, q, bodies, rendered_at=q_pred)
         old = tpl.subset(~bodies[tpl.points.body])
         out = _Template.concatenate([old, new], len(self.levels))
         _, xmat = self.body.body_poses(q)
@@ -697,7 +700,7 @@ class Tracker:
                 tpl = self._refresh(tpl, stacks, q)
             bodies = self._due(tpl, vis, q, q_pred, fit) if status is FrameStatus.OK else None
             if bodies is not None and bodies.any():
-                tpl = self._rekey(tpl, stacks, q, bodies)
+                tpl = self._rekey(tpl, stacks, q, q_pred, bodies)
                 rekeyed = tuple(self._body_names[b] for b in np.flatnonzero(bodies))
             self._template = tpl
         self._prev_stacks = stacks

@@ -18,6 +18,7 @@ import numpy as np
 from geotrack._gl import gl_context_error
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
 
 __all__ = ["ModelPoints", "ModelRenderer", "stride_camera", "eroded_labels"]
 
@@ -117,9 +118,9 @@ class ModelRenderer:
             model.vis.quality.offsamples = saved[0]
             model.vis.global_.offwidth = saved[1]
             model.vis.global_.offheight = saved[2]
+        self._buffer = (camera.width, camera.height)
         self._scene = mujoco.MjvScene(model, maxgeom=max(1000, 2 * model.ngeom))
         self._data = mujoco.MjData(model)
-        self._rect = mujoco.MjrRect(0, 0, camera.width, camera.height)
         self._vcam = mujoco.MjvCamera()
         mujoco.mjv_defaultFreeCamera(model, self._vcam)
         self._perturb = mujoco.MjvPerturb()
@@ -127,8 +128,7 @@ class ModelRenderer:
         self._moving_geom = model.body_weldid[model.geom_bodyid] != 0
         self._option = mujoco.MjvOption()
         self._option.sitegroup[:] = 0  # sites are markers, not surface
-        self._rgb = np.empty((camera.height, camera.width, 3), np.uint8)
-        self._zbuf = np.empty((camera.height, camera.width), np.float32)
+        self.set_camera(camera)
         # z-buffer (reversed, ZEROFAR) to metric depth: depth = d / (zbuf + c)
         near = np.float32(model.vis.map.znear * model.stat.extent)
         far = np.float32(model.vis.map.zfar * model.stat.extent)
@@ -136,6 +136,19 @@ class ModelRenderer:
         d = -(np.float32(2) * far * near) / (far - near)
         self._depth_c = float(np.float32(-0.5) * c - np.float32(0.5))
         self._depth_d = float(np.float32(-0.5) * d)
+
+    def set_camera(self, camera: Camera) -> None:
+        """Render at another camera from now on; it may not be larger than the first one
+        (the off-screen buffer's size is fixed when the renderer is made)."""
+        if camera.width > self._buffer[0] or camera.height > self._buffer[1]:
+            raise GeoTrackError(
+                f"ModelRenderer.set_camera: {camera.width}x{camera.height} exceeds the "
+                f"renderer's {self._buffer[0]}x{self._buffer[1]} buffer; make a new renderer"
+            )
+        self.camera = camera
+        self._rect = mujoco.MjrRect(0, 0, camera.width, camera.height)
+        self._rgb = np.empty((camera.height, camera.width, 3), np.uint8)
+        self._zbuf = np.empty((camera.height, camera.width), np.float32)
 
     def close(self) -> None:
         if self._ctx is not None:
@@ -194,20 +207,28 @@ class ModelRenderer:
         float32, metres (np.inf on background), at ``qpos``."""
         self._draw(qpos, segment=True)
         mujoco.mjr_readPixels(self._rgb, self._zbuf, self._rect, self._ctx)
-        seg = self._rgb.astype(np.int32)
-        segid = seg[..., 0] + (seg[..., 1] << 8) + (seg[..., 2] << 16)  # 0 = background
         scene = self._scene
-        lut = np.full(scene.ngeom + 1, -1, np.int32)
+        lut = np.full(max(scene.ngeom + 1, 256), -1, np.int32)  # segid + 1 -> moving geom
         for i in range(scene.ngeom):
             g = scene.geoms[i]
-            if g.segid >= 0 and g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM):
+            if (
+                g.segid >= 0
+                and g.objtype == int(mujoco.mjtObj.mjOBJ_GEOM)
+                and self._moving_geom[g.objid]
+            ):
                 lut[g.segid + 1] = g.objid
-        geom = lut[np.flipud(np.clip(segid, 0, scene.ngeom))]
+        rgb = self._rgb[::-1]  # OpenGL rows run bottom-up
+        if scene.ngeom < 255:  # ids fit the red channel
+            geom = lut[rgb[..., 0]]
+        else:
+            seg = rgb.astype(np.int32)
+            segid = seg[..., 0] | (seg[..., 1] << 8) | (seg[..., 2] << 16)
+            geom = lut[np.clip(segid, 0, len(lut) - 1)]
+        depth = np.full(geom.shape, np.inf, np.float32)
         valid = geom >= 0
-        valid[valid] = self._moving_geom[geom[valid]]
-        geom = np.where(valid, geom, -1).astype(np.int32)
-        depth = self._depth_d / (np.flipud(self._zbuf).astype(np.float64) + self._depth_c)
-        return geom, np.where(valid, depth, np.inf).astype(np.float32)
+        z = self._zbuf[::-1][valid].astype(np.float64)
+        depth[valid] = self._depth_d / (z + self._depth_c)
+        return geom, depth
 
     def visible_points(self, qpos, *, erosion_px: int = 1, stride: int = 1):
         """Model pixels at ``qpos``: eroded per-geom masks, back-projected and attached.
