@@ -1,14 +1,18 @@
 """The registry of tracking methods compared by the experiments.
 
 A method turns a rendered sequence into an estimated ``qpos`` trajectory. It may read only
-what the tracker is allowed to know: the frames, the camera, the body model, the first
-pose ``qpos[0]`` and the constraint description — never the later ground truth. Names
-are stable ids (they are column values in every results table).
+what a real user has: the frames, the camera, the body model, the first pose ``qpos[0]``
+and either the constraint description (``ctx.constraints``, the true loci: what the
+"constrained" methods are told) or the prior (``ctx.prior``: which sites share a surface,
+its family, known directions; what surface estimation starts from) — never the later
+ground truth. ``Method.reads`` declares which of the two a method reads;
+tests/experiments/test_honest.py runs every method with the others made unreadable.
+Names are stable ids (they are column values in every results table).
 
 Adding a method is one line::
 
     register(Method("klt-constrained", "KLT features, model fit, constraints",
-                    _baseline("klt", True)))
+                    _baseline("klt", True), reads=CONSTRAINTS))
 
 ``Method.fn(ctx) -> MethodOutput``; ``ctx.callback(frame_index, run=0)`` must be called after
 every frame (it drives the progress bar; ``run`` counts repeated passes over the video).
@@ -28,7 +32,7 @@ import numpy as np
 import geotrack
 from geotrack.errors import GeoTrackError
 from geotrack.estimate import estimate_surface
-from geotrack.surfaces import Curve, Plane, SiteConstraint, locus_to_dict
+from geotrack.surfaces import Curve, FixedPoint, SiteConstraint
 
 __all__ = [
     "MethodContext",
@@ -37,8 +41,9 @@ __all__ = [
     "METHODS",
     "register",
     "get_methods",
+    "CONSTRAINTS",
+    "PRIOR",
     "site_groups",
-    "surface_family",
     "true_locus",
 ]
 
@@ -55,7 +60,9 @@ class MethodContext:
     q0 : ndarray of shape (nq,)
         The first pose (the only ground truth a tracker reads).
     constraints : tuple of geotrack.SiteConstraint
-        The scene's known constraint description.
+        The scene's known constraint description (the true loci).
+    prior : tuple of geotrack.SurfacePrior
+        What a user knows about the surfaces without their values (sec. 3).
     callback : callable(frame_index, run=0) or None
     weight_scale : float
         Multiplies every constraint weight (the weight ablation).
@@ -69,6 +76,7 @@ class MethodContext:
     model: Any
     q0: np.ndarray
     constraints: tuple
+    prior: tuple = ()
     callback: Callable[..., None] | None = None
     weight_scale: float = 1.0
     options_overrides: dict = field(default_factory=dict)
@@ -117,11 +125,20 @@ class MethodOutput:
     note: str = ""
 
 
+#: ``Method.reads`` values: the context fields beyond frames, camera, model and q0.
+CONSTRAINTS = frozenset({"constraints"})
+PRIOR = frozenset({"prior"})
+
+
 @dataclass(frozen=True)
 class Method:
+    """A registered method: ``fn(ctx)`` reads ``ctx.constraints`` / ``ctx.prior`` only if
+    named in ``reads`` (checked by tests/experiments/test_honest.py)."""
+
     name: str
     description: str
     fn: Callable[[MethodContext], MethodOutput]
+    reads: frozenset = frozenset()
 
 
 METHODS: dict[str, Method] = {}
@@ -194,44 +211,15 @@ def _baseline(name: str, use_constraints: bool):
 
 
 def site_groups(constraints) -> dict[str, list]:
-    """Constraints grouped by site name, in first-appearance order."""
+    """Constraints grouped by site name, in first-appearance order (for scoring)."""
     groups: dict[str, list] = {}
     for c in constraints:
         groups.setdefault(c.site, []).append(c)
     return groups
 
 
-def _flat_loci(loci) -> list:
-    """The surfaces of a site's loci, a Curve split into its two surfaces."""
-    flat = []
-    for locus in loci:
-        flat.extend([locus.a, locus.b] if isinstance(locus, Curve) else [locus])
-    return flat
-
-
-def surface_family(loci) -> str:
-    """The estimate_surface family whose shape matches a site's true loci.
-
-    One Plane → "plane", one Sphere → "sphere", one Cylinder → "cylinder", a Cylinder and
-    a Plane (the door handle's arc) or a Curve of them → "circle".
-    """
-    kinds = sorted(type(s).__name__ for s in _flat_loci(loci))
-    families = {
-        ("Plane",): "plane",
-        ("Sphere",): "sphere",
-        ("Cylinder",): "cylinder",
-        ("Cylinder", "Plane"): "circle",
-    }
-    if tuple(kinds) not in families:
-        raise GeoTrackError(
-            f"no surface family for constraint loci {kinds}; expected one Plane, Sphere or "
-            f"Cylinder, or a Cylinder with a Plane"
-        )
-    return families[tuple(kinds)]
-
-
 def true_locus(loci):
-    """One locus for a site's list of loci (two surfaces → their Curve)."""
+    """One locus for a site's list of loci (two surfaces → their Curve), for scoring."""
     if len(loci) == 1:
         return loci[0]
     if len(loci) == 2:
@@ -246,45 +234,49 @@ def _as_constraints(site: str, surface, weight: float) -> tuple:
     return (SiteConstraint(site, surface, weight),)
 
 
+def _fixed_at_start(ctx: MethodContext, prior) -> tuple:
+    """A "point" prior's sites fixed where the given first pose puts them."""
+    points = ctx.model.site_positions(ctx.q0, prior.sites)
+    weight = prior.weight * ctx.weight_scale
+    return tuple(
+        SiteConstraint(s, FixedPoint(p), weight) for s, p in zip(prior.sites, points, strict=True)
+    )
+
+
 _ESTIMATE_WEIGHT = float(inspect.signature(estimate_surface).parameters["weight"].default)
 
 
 def _estimated(ctx: MethodContext) -> MethodOutput:
     """Default tracker + surfaces estimated by geotrack.estimate_surface (section 3).
 
-    The constraint weight is estimate_surface's own default (measured by its author: a
-    weight that leaves the image evidence a say, so the trajectory-to-surface distance
-    can tell good surfaces from bad), times ``ctx.weight_scale``. Sites on the same true
-    locus (the skier's four ski points on one slope) share one estimated surface, fitted to
-    the union of their trajectories; the family (plane, circle, ...) is what is taken
-    from the constraint description, plus, for a circle, the normal of its plane: the door's
-    description is "the horizontal plane at the handle's height" (paper, sec. 4.2), so the
-    circle is known to be horizontal while its centre, radius and height are estimated. The
-    start is a gradient-only run. Several such groups are estimated one after the other,
-    each with the surfaces estimated before as known constraints. The method's result is
-    one more track with every estimated surface at the scene's own weights (as
-    "constrained" uses), so the two methods differ only in the surfaces. The time per frame
-    is the total over all runs / T.
+    Reads the prior only (``ctx.prior``), never ``ctx.constraints``: each SurfacePrior
+    gives the sites sharing one surface (the skier's four ski points on one slope, fitted
+    to the union of their trajectories), its family and any known direction (the door's
+    circle is known to be horizontal — "the horizontal plane at the handle's height",
+    paper sec. 4.2 — while its centre, radius and height are estimated). A "point" prior
+    (planted feet) is no estimate: its sites are fixed where ``q0`` puts them, in every run.
+
+    The constraint weight while estimating is estimate_surface's own default (measured by
+    its author: a weight that leaves the image evidence a say, so the trajectory-to-surface
+    distance can tell good surfaces from bad), times ``ctx.weight_scale``. The start is a
+    gradient-only run. Several surfaces are estimated one after the other, each with the
+    surfaces estimated before as known constraints. The method's result is one more track
+    with every estimated surface at the prior's weight (the user's trust in the fact, as
+    the scene's constraints carry for "constrained"), so that with the scenes' equal
+    weights the two methods differ only in the surfaces. The time per frame is the total
+    over all runs / T.
     """
-    groups: dict[str, list] = {}
-    for site, cons in site_groups(ctx.constraints).items():
-        key = repr([locus_to_dict(c.surface) for c in cons])
-        groups.setdefault(key, []).append((site, cons))
+    fixed = tuple(c for p in ctx.prior if p.family == "point" for c in _fixed_at_start(ctx, p))
+    surfaces = [p for p in ctx.prior if p.family != "point"]
     options = ctx.options(geotrack.TrackerOptions())
     rounds: list[dict] = []
     notes: list[str] = []
-    known: tuple = ()
-    result = None
+    known: tuple = ()  # estimated surfaces at the estimation weight
+    final: tuple = ()  # the same surfaces at the prior's weight
     t0 = time.perf_counter()
-    for members in groups.values():
-        sites = tuple(site for site, _ in members)
-        loci = [c.surface for c in members[0][1]]
+    for prior in surfaces:
+        sites = prior.sites
         weight = _ESTIMATE_WEIGHT * ctx.weight_scale
-        family = surface_family(loci)
-        direction = None
-        if family == "circle":
-            plane = next(locus for locus in _flat_loci(loci) if isinstance(locus, Plane))
-            direction = plane.normal
         callback = None if ctx.callback is None else (lambda run, i: ctx.callback(i, run))
         est = estimate_surface(
             ctx.frames,
@@ -292,11 +284,11 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             ctx.model,
             ctx.q0,
             site=sites if len(sites) > 1 else sites[0],
-            family=family,
-            direction=direction,
+            family=prior.family,
+            direction=prior.direction,
             weight=weight,
             options=options,
-            constraints=known,
+            constraints=fixed + known,
             callback=callback,
         )
         for r in est.rounds:  # one row per shared surface; "a+b" names its sites
@@ -312,25 +304,24 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
                 }
             )
         if est.surface is not None:
-            known = known + tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
-        result = est.track
+            known += tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
+            w_final = prior.weight * ctx.weight_scale
+            final += tuple(c for s in sites for c in _as_constraints(s, est.surface, w_final))
         notes.append(f"{'+'.join(sites)}: {est.status.name} ({est.message})")
-    if known:
-        # The final track uses the estimated surfaces at the scene's own weights, so that
-        # "estimated" differs from "constrained" only in the surfaces (section 3 estimates
-        # with the lower weight that lets the images disagree with a wrong surface).
-        scene_weight = {c.site: c.weight * ctx.weight_scale for c in ctx.constraints}
-        final = tuple(SiteConstraint(c.site, c.surface, scene_weight[c.site]) for c in known)
-        final_run = len(rounds) + len(groups)  # the progress bar's run label
-        result = geotrack.track(
-            ctx.frames,
-            ctx.camera,
-            ctx.model,
-            ctx.q0,
-            constraints=final,
-            options=options,
-            callback=None if ctx.callback is None else (lambda i: ctx.callback(i, final_run)),
-        )
+    if not surfaces:
+        notes.append("no surface in the prior to estimate: tracked with the known points only")
+    # The final track uses the estimated surfaces at the prior's weights (section 3
+    # estimates with the lower weight that lets the images disagree with a wrong surface).
+    final_run = len(rounds) + len(surfaces)  # the progress bar's run label
+    result = geotrack.track(
+        ctx.frames,
+        ctx.camera,
+        ctx.model,
+        ctx.q0,
+        constraints=fixed + final,
+        options=options,
+        callback=None if ctx.callback is None else (lambda i: ctx.callback(i, final_run)),
+    )
     out = dataclasses.replace(_from_track(result, rounds), note="; ".join(notes))
     total = time.perf_counter() - t0
     return dataclasses.replace(out, seconds=np.full(len(out.qpos), total / len(out.qpos)))
@@ -348,6 +339,7 @@ register(
         "paper-constrained",
         "paper's literal method + the scene's constraints (eq. 9)",
         _tracker(lambda: geotrack.TrackerOptions.paper(), True),
+        reads=CONSTRAINTS,
     )
 )
 register(
@@ -362,6 +354,7 @@ register(
         "constrained",
         "robust default tracker + the scene's known constraints",
         _tracker(lambda: geotrack.TrackerOptions(), True),
+        reads=CONSTRAINTS,
     )
 )
 register(
@@ -370,6 +363,7 @@ register(
         "robust default tracker + surfaces estimated during tracking "
         "(section 3, from a gradient-only start)",
         _estimated,
+        reads=PRIOR,
     )
 )
 register(
@@ -384,6 +378,7 @@ register(
         "dis-medium-constrained",
         "baseline: DIS (medium) flow + model fit + the scene's constraints",
         _baseline("dis-medium", True),
+        reads=CONSTRAINTS,
     )
 )
 register(Method("klt", "baseline: KLT features, then model fit", _baseline("klt", False)))
@@ -392,5 +387,6 @@ register(
         "klt-constrained",
         "baseline: KLT features + model fit + the scene's constraints",
         _baseline("klt", True),
+        reads=CONSTRAINTS,
     )
 )

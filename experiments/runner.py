@@ -46,6 +46,7 @@ class _Job:
     tracked_joints: tuple
     q0: np.ndarray
     constraints: tuple
+    prior: tuple
     method: str
     weight_scale: float = 1.0
     options_overrides: dict = field(default_factory=dict)
@@ -110,6 +111,7 @@ def _worker(job: _Job) -> MethodOutput:
         model=model,
         q0=job.q0,
         constraints=job.constraints,
+        prior=job.prior,
         weight_scale=job.weight_scale,
         options_overrides=job.options_overrides,
     )
@@ -127,6 +129,7 @@ def _run_parallel(seq, methods, jobs: int, progress: bool, weight_scale, overrid
             tracked_joints=tuple(seq.tracked_joints),
             q0=np.asarray(seq.qpos[0]),
             constraints=tuple(seq.constraints),
+            prior=tuple(seq.prior),
             weight_scale=weight_scale,
             options_overrides=dict(overrides),
             progress=progress,
@@ -180,6 +183,7 @@ def evaluate_sequence(
             model=model,
             q0=np.asarray(seq.qpos[0], dtype=float),
             constraints=tuple(seq.constraints),
+            prior=tuple(seq.prior),
             weight_scale=weight_scale,
             options_overrides=overrides,
         )

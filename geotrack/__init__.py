@@ -28,6 +28,7 @@ from geotrack.fitting import (  # noqa: E402
     fit_plane,
     fit_sphere,
 )
+from geotrack.prior import PRIOR_FAMILIES, SurfacePrior  # noqa: E402
 from geotrack.surfaces import (  # noqa: E402
     Curve,
     Cylinder,
@@ -61,6 +62,8 @@ __all__ = [
     "SiteConstraint",
     "locus_to_dict",
     "locus_from_dict",
+    "SurfacePrior",
+    "PRIOR_FAMILIES",
     "track",
     "TrackerOptions",
     "TrackResult",

@@ -2,11 +2,15 @@
 
 >>> import sim_scenes
 >>> sim_scenes.names()
-['door', 'ski']
+['door', 'door-full', 'ski']
 >>> seq = sim_scenes.render("ski", n_frames=10, width=320, height=240)  # doctest: +SKIP
 
 ``render`` renders a registered scene (cached in ``$GEOTRACK_CACHE``); ``render_motion``
 renders any body trajectory in any environment MJCF. Both return a :class:`Sequence`.
+
+A *variant* is a registered scene made from another's rendered sequence by a function of
+the base scene module (``door-full`` = ``door.whole_body(door)``: the same frames, every
+joint tracked). It shares the base scene's cache entry, so it is never rendered twice.
 """
 
 from __future__ import annotations
@@ -29,16 +33,20 @@ log = logging.getLogger(__name__)
 
 # Registry: scene name -> module (module + MJCF of the same name, see sim_scenes._scene).
 _SCENES = {"door": "sim_scenes.door", "ski": "sim_scenes.ski"}
+# Variants: name -> (base scene, function of the base module: Sequence -> Sequence).
+_VARIANTS = {"door-full": ("door", "whole_body")}
 _MAX_FRAMES = 10_000
 
 
 def names() -> list[str]:
-    """Names of the registered scenes, sorted."""
-    return sorted(_SCENES)
+    """Names of the registered scenes and variants, sorted."""
+    return sorted({**_SCENES, **_VARIANTS})
 
 
 def scene_module(name: str):
-    """The module implementing scene ``name``."""
+    """The module implementing scene ``name`` (for a variant: its base scene's module)."""
+    if name in _VARIANTS:
+        name = _VARIANTS[name][0]
     if name not in _SCENES:
         raise GeoTrackError(f"unknown scene {name!r}; known scenes: {', '.join(names())}")
     return importlib.import_module(_SCENES[name])
@@ -68,9 +76,10 @@ def render(
     Parameters
     ----------
     name : str
-        Scene name, e.g. ``"ski"``.
+        Scene name, e.g. ``"ski"``, or a variant such as ``"door-full"`` (rendered as its
+        base scene, then transformed; see the module docstring).
     n_frames, width, height : int, optional
-        Defaults per scene (ski: 140 frames, 640x480; door: 100 frames, 640x480).
+        Defaults per scene (ski: 140 frames, 640x480; door, door-full: 100 frames, 640x480).
     seed : int
         Seeds the scene's variation (timing, geometry, camera placement) and the noise.
     noise_sigma : float
@@ -82,6 +91,7 @@ def render(
         Read/write the sequence in ``$GEOTRACK_CACHE`` (default ``~/.cache/geotrack``).
     """
     module = scene_module(name)
+    base, transform = _VARIANTS.get(name, (name, None))
     d = module.DEFAULTS
     n_frames = _check_int(
         "n_frames", d["n_frames"] if n_frames is None else n_frames, 1, _MAX_FRAMES
@@ -93,7 +103,7 @@ def render(
     if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
         raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
     config = {
-        "scene": name,
+        "scene": base,  # a variant is its base scene's render, and shares its cache entry
         "seed": seed,
         "n_frames": n_frames,
         "width": width,
@@ -103,24 +113,28 @@ def render(
         "shading": bool(shading),
     }
     path = _cache.path_for(config)
+    seq = None
     if cache and path.is_file():
         try:
-            return Sequence.load(path)
+            seq = Sequence.load(path)
         except (GeoTrackError, OSError, ValueError, KeyError) as err:
             log.warning("re-rendering: cached sequence %s is unreadable (%s)", path, err)
-    motion = module.build(n_frames=n_frames, width=width, height=height, fps=d["fps"], seed=seed)
-    seq = render_motion_impl(
-        motion,
-        noise_sigma=noise_sigma,
-        noise_seed=seed,
-        shading=shading,
-        fps=d["fps"],
-        config=config,
-        progress=f"render {name}",
-    )
-    if cache:
-        seq.save(path)
-    return seq
+    if seq is None:
+        motion = module.build(
+            n_frames=n_frames, width=width, height=height, fps=d["fps"], seed=seed
+        )
+        seq = render_motion_impl(
+            motion,
+            noise_sigma=noise_sigma,
+            noise_seed=seed,
+            shading=shading,
+            fps=d["fps"],
+            config=config,
+            progress=f"render {base}",
+        )
+        if cache:
+            seq.save(path)
+    return seq if transform is None else getattr(module, transform)(seq)
 
 
 def render_motion(
@@ -136,6 +150,7 @@ def render_motion(
     tracked_joints=None,
     fps: float = 30.0,
     noise_seed: int = 0,
+    prior=(),
 ) -> Sequence:
     """Render a body trajectory in an environment.
 
@@ -156,8 +171,9 @@ def render_motion(
         As in :func:`render`.
     env_qpos : dict of str -> array of shape (T,) or (T, width), optional
         Trajectories of environment joints by name; others stay at their qpos0.
-    constraints, tracked_joints, fps
-        Stored in the Sequence (tracked_joints default: every body joint).
+    constraints, tracked_joints, fps, prior
+        Stored in the Sequence (tracked_joints default: every body joint; prior: tuple
+        of geotrack.SurfacePrior).
     """
     motion = Motion(
         scene_xml=scene_xml,
@@ -167,6 +183,7 @@ def render_motion(
         constraints=tuple(constraints),
         tracked_joints=tuple(tracked_joints or ()),
         env_qpos=dict(env_qpos or {}),
+        prior=tuple(prior),
     )
     return render_motion_impl(
         motion,

@@ -5,7 +5,8 @@ environment, exposing
 
 - ``DEFAULTS``: dict with ``n_frames``, ``width``, ``height``, ``fps``;
 - ``build(*, n_frames, width, height, fps, seed) -> Motion``: the body MJCF, the exact
-  body trajectory, the camera, the constraints that hold in every frame.
+  body trajectory, the camera, the constraints that hold in every frame (the truth) and
+  the prior (what a user knows of them without measuring, geotrack.SurfacePrior).
 
 :func:`render_motion_impl` turns a Motion (or a user's trajectory) into a Sequence.
 """
@@ -43,11 +44,15 @@ class Motion:
     camera : geotrack.Camera
         The static camera.
     constraints : tuple of geotrack.SiteConstraint
+        The true loci (hold exactly in every frame).
     tracked_joints : tuple of str
     params : dict
         Scene parameters (JSON-ready) recorded in ``Sequence.config``.
     env_qpos : dict of str -> ndarray of shape (T,) or (T, width)
         Trajectories of environment joints (e.g. a door hinge), by joint name.
+    prior : tuple of geotrack.SurfacePrior
+        What a user can honestly state about the constraints: which sites share a
+        surface, its family, known directions; no measured value.
     """
 
     scene_xml: str
@@ -58,6 +63,7 @@ class Motion:
     tracked_joints: tuple = ()
     params: dict = field(default_factory=dict)
     env_qpos: dict = field(default_factory=dict)
+    prior: tuple = ()
 
 
 def check_qpos(qpos, nq: int, joint_names) -> np.ndarray:
@@ -99,9 +105,14 @@ def render_motion_impl(
     body_model = _render.compile_xml(motion.body_xml, "body_xml")
     joint_names = [body_model.joint(j).name for j in range(body_model.njnt)]
     qpos = check_qpos(motion.qpos, body_model.nq, joint_names)
+    site_names = [body_model.site(i).name for i in range(body_model.nsite)]
     for c in motion.constraints:
-        if c.site not in [body_model.site(i).name for i in range(body_model.nsite)]:
+        if c.site not in site_names:
             raise GeoTrackError(f"constraint site {c.site!r} is not a site of body_xml")
+    for p in motion.prior:
+        unknown = [s for s in p.sites if s not in site_names]
+        if unknown:
+            raise GeoTrackError(f"prior sites {unknown} are not sites of body_xml")
     tracked = tuple(motion.tracked_joints) or tuple(joint_names)
     unknown = [j for j in tracked if j not in joint_names]
     if unknown:
@@ -143,4 +154,5 @@ def render_motion_impl(
         depth=depth,
         segmentation=seg,
         config=cfg,
+        prior=tuple(motion.prior),
     )

@@ -29,10 +29,20 @@ is re-drawn deterministically (``params(seed, attempt)``, recorded in the config
 
 The motion is a function of time: a render of n frames is the first n frames of a longer
 one with the same seed (the camera is fitted to max(n, 100) frames).
+
+What a user knows (``prior``): the hand runs on a circle whose plane is horizontal (the
+paper's "horizontal plane at the handle's height"); its centre, radius and height are the
+truth (``constraints``), for surface estimation to find.
+
+Variant ``door-full`` (:func:`whole_body`): the same rendered sequence with every joint
+tracked (free root and all hinges), and the planted feet as what they are, fixed points:
+the heel and toe sites stay at their frame-0 positions (exactly: the root and the legs
+never move), which a user knows from the given first pose.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import xml.etree.ElementTree as ET
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -48,6 +58,7 @@ from scipy.optimize import least_squares  # noqa: E402
 
 from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
+from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Cylinder, FixedPoint, Plane, SiteConstraint  # noqa: E402
 from sim_scenes import _ik, _render, body  # noqa: E402
 from sim_scenes._contacts import penetrations  # noqa: E402
@@ -59,16 +70,19 @@ __all__ = [
     "GRIP_SITE",
     "HINGE_JOINT",
     "TRACKED_JOINTS",
+    "FOOT_SITES",
     "DoorParams",
     "params",
     "scene_xml",
     "door_angles",
     "grip_targets",
     "constraints",
+    "prior",
     "grasp_pairs",
     "stance",
     "solve",
     "build",
+    "whole_body",
 ]
 
 XML_PATH = Path(__file__).with_name("door.xml")
@@ -90,6 +104,9 @@ _ARM = (
 )
 # Legs, left arm and neck are held constant, so a tracker leaves them (and the root) at q0.
 TRACKED_JOINTS = _SPINE + _ARM
+# The planted feet's contact points (body.xml): fixed in door-full. sole_* lies on the
+# heel-toe line, so it would add no row the two do not already give.
+FOOT_SITES = ("heel_l", "toe_l", "heel_r", "toe_r")
 
 # Door geometry (metres): panel 0.6 x 0.04 x 2.0 with a 1 cm gap at the hinge; the knob
 # centre sits 8 cm in from the free edge and 6 cm in front of the person-side face.
@@ -244,6 +261,11 @@ def constraints(p: DoorParams) -> tuple[SiteConstraint, SiteConstraint]:
         SiteConstraint(GRIP_SITE, Cylinder(HINGE_POINT, (0.0, 0.0, 1.0), p.radius)),
         SiteConstraint(GRIP_SITE, Plane((0.0, 0.0, 1.0), p.handle_height)),
     )
+
+
+def prior() -> tuple[SurfacePrior]:
+    """What a user knows: the grip runs on a circle with a horizontal plane (sec. 4.2)."""
+    return (SurfacePrior((GRIP_SITE,), "circle", direction=(0.0, 0.0, 1.0)),)
 
 
 def grasp_pairs() -> frozenset:
@@ -525,4 +547,32 @@ def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> M
             "noise_length_m": noise_length,
         },
         env_qpos={HINGE_JOINT: angles[:n_frames]},
+        prior=prior(),
+    )
+
+
+def whole_body(seq, *, feet: bool = True):
+    """The ``door-full`` variant of a rendered door Sequence: every joint tracked.
+
+    The frames, the motion and the cache entry are the door's. With ``feet`` the heel
+    and toe sites (:data:`FOOT_SITES`) are added as FixedPoints at their frame-0
+    positions to the constraints (true: the root and legs never move) and as a "point"
+    prior (known: the first pose is given, and the person stands still).
+    """
+    constraints, surface_prior = tuple(seq.constraints), tuple(seq.prior)
+    if feet:
+        model = _render.compile_xml(seq.body_xml, "door body_xml")
+        data = mujoco.MjData(model)
+        data.qpos[:] = seq.qpos[0]
+        mujoco.mj_kinematics(model, data)
+        constraints += tuple(
+            SiteConstraint(s, FixedPoint(data.site(s).xpos.copy())) for s in FOOT_SITES
+        )
+        surface_prior += (SurfacePrior(FOOT_SITES, "point"),)
+    return dataclasses.replace(
+        seq,
+        tracked_joints=tuple(seq.joint_names),
+        constraints=constraints,
+        prior=surface_prior,
+        config={**seq.config, "scene": "door-full", "variant_of": "door", "planted_feet": feet},
     )

@@ -2,8 +2,9 @@
 
 A sequence file is one compressed ``.npz``: the arrays ``frames``, ``qpos``, ``depth`` and
 ``segmentation`` plus ``meta``, the UTF-8 bytes of a JSON document with everything else
-(joint names, fps, camera, MJCF strings, constraints, tracked joints, config). It loads
-without pickle.
+(joint names, fps, camera, MJCF strings, constraints, tracked joints, config, prior). It
+loads without pickle. Format 2 added the prior; a format-1 file is refused with a message
+(the render cache then renders the scene again).
 """
 
 from __future__ import annotations
@@ -18,11 +19,12 @@ import numpy as np
 
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
+from geotrack.prior import SurfacePrior
 from geotrack.surfaces import SiteConstraint
 
 __all__ = ["Sequence", "FORMAT_VERSION"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +50,7 @@ class Sequence:
         MJCF of everything that was rendered (environment, body, camera).
     constraints : tuple of geotrack.SiteConstraint
         Geometric constraints that hold exactly in every frame; sites exist in ``body_xml``.
+        The truth: a method given them is told the true surfaces.
     tracked_joints : tuple of str
         Joints a tracker should estimate; the others stay at their frame-0 value.
     depth : ndarray of shape (T, H, W), float32
@@ -56,6 +59,9 @@ class Sequence:
         Body id in the model compiled from ``body_xml``; -1 for background and environment.
     config : dict
         scene, seed, n_frames, width, height, fps, noise_sigma, shading and scene parameters.
+    prior : tuple of geotrack.SurfacePrior
+        What a user knows without measuring: which sites share a surface, its family and
+        any known direction (for surface estimation, sec. 3). Never a true surface.
     """
 
     frames: np.ndarray
@@ -70,6 +76,7 @@ class Sequence:
     depth: np.ndarray = field(default=None)
     segmentation: np.ndarray = field(default=None)
     config: dict = field(default_factory=dict)
+    prior: tuple = ()
 
     def __post_init__(self):
         frames = np.asarray(self.frames)
@@ -101,6 +108,13 @@ class Sequence:
         object.__setattr__(self, "fps", float(self.fps))
         object.__setattr__(self, "constraints", tuple(self.constraints))
         object.__setattr__(self, "tracked_joints", tuple(self.tracked_joints))
+        prior = tuple(self.prior)
+        if not all(isinstance(p, SurfacePrior) for p in prior):
+            raise GeoTrackError(
+                f"Sequence prior must be a sequence of geotrack.SurfacePrior; "
+                f"got {[type(p).__name__ for p in prior]}"
+            )
+        object.__setattr__(self, "prior", prior)
         if self.depth is not None:
             object.__setattr__(self, "depth", np.asarray(self.depth, dtype=np.float32))
         if self.segmentation is not None:
@@ -122,6 +136,7 @@ class Sequence:
             "constraints": [c.to_dict() for c in self.constraints],
             "tracked_joints": list(self.tracked_joints),
             "config": self.config,
+            "prior": [p.to_dict() for p in self.prior],
         }
 
     def save(self, path) -> Path:
@@ -164,6 +179,7 @@ class Sequence:
                 depth=z["depth"] if "depth" in z.files else None,
                 segmentation=z["segmentation"] if "segmentation" in z.files else None,
                 config=meta["config"],
+                prior=tuple(SurfacePrior.from_dict(p) for p in meta["prior"]),
             )
 
 

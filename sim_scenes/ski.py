@@ -14,6 +14,10 @@ swing reaching forward for the next pole plant. The IK then moves the root and t
 
 The motion is a function of time: a render of n frames is the first n frames of a longer
 one with the same seed (the camera is fitted to max(n, 140) frames).
+
+What a user knows (``prior``): the four ski sites stay on one plane, the slope. Its
+inclination is not known: the paper initialises the slope from model fitting on a few
+frames and re-estimates it (sec. 4.1), so the prior states no direction.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from scipy.interpolate import CubicSpline  # noqa: E402
 
 from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
+from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Plane, SiteConstraint  # noqa: E402
 from sim_scenes import _ik, _render, body  # noqa: E402
 from sim_scenes._contacts import penetrations  # noqa: E402
@@ -407,4 +412,5 @@ def build(
         constraints=tuple(SiteConstraint(s, plane) for s in SKI_SITES),
         tracked_joints=TRACKED_JOINTS,
         params={"ski": asdict(p), "noise_length_m": noise_length},
+        prior=(SurfacePrior(SKI_SITES, "plane"),),
     )

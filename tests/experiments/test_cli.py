@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["moon"], "unknown scene 'moon'; valid: door, ski, all"),
+        (["moon"], "unknown scene 'moon'; valid: door, door-full, ski, all"),
         (["ski", "door"], "expected one scene name or 'all'"),
         (["ski", "--frames", "0"], "expected a positive integer, got '0'"),
         (["ski", "--frames", "2"], "--frames must be at least 3"),
@@ -54,7 +54,8 @@ def test_module_entry_point_exits_1_without_traceback():
     )
     assert proc.returncode == 1
     assert proc.stderr.strip() == (
-        "experiments.run: error: unknown scene 'moon'; valid: door, ski, all (see --help)"
+        "experiments.run: error: unknown scene 'moon'; valid: door, door-full, ski, all "
+        "(see --help)"
     )
     assert proc.stdout == ""
 

@@ -188,3 +188,24 @@ def test_motion_is_smooth(motion, body_model):
     assert step.max() <= 5.0  # the scene's own limit (door._MAX_STEP_DEG)
     angles = np.asarray(motion.env_qpos[door.HINGE_JOINT])
     assert angles[1] == 0.0 and angles[-1] == angles[-2]
+
+
+def test_prior_says_what_a_user_knows(motion):
+    """The grip runs on a circle in a horizontal plane; centre, radius, height unknown."""
+    (prior,) = motion.prior
+    assert prior.sites == (door.GRIP_SITE,) and prior.family == "circle"
+    assert prior.direction == (0.0, 0.0, 1.0)
+    assert {c.site for c in motion.constraints} == set(prior.sites)
+
+
+def test_planted_feet_are_fixed_points(body_model):
+    """door-full's foot FixedPoints hold in every frame of the motion (the brief: 1e-6 m)."""
+    full = sim_scenes.render("door-full", width=32, height=24, seed=0, cache=False)
+    assert full.n_frames == N
+    fixed = [c for c in full.constraints if isinstance(c.surface, geotrack.FixedPoint)]
+    assert [c.site for c in fixed] == list(door.FOOT_SITES)
+    for c in fixed:
+        # measured 0.0 m: the root and the legs never move (test_joint_limits_and_still_joints)
+        assert np.max(c.surface.distance(_sites(body_model, full.qpos, c.site))) <= 1e-6
+    assert full.prior[-1] == geotrack.SurfacePrior(door.FOOT_SITES, "point")
+    assert full.tracked_joints == tuple(full.joint_names)

@@ -13,7 +13,7 @@ from sim_scenes.__main__ import main
 
 
 def test_names():
-    assert sim_scenes.names() == ["door", "ski"]
+    assert sim_scenes.names() == ["door", "door-full", "ski"]
 
 
 def test_save_load_roundtrip(ski_image, tmp_path):
@@ -28,6 +28,7 @@ def test_save_load_roundtrip(ski_image, tmp_path):
     assert back.body_xml == ski_image.body_xml and back.scene_xml == ski_image.scene_xml
     assert back.config == ski_image.config and back.fps == ski_image.fps
     assert [c.to_dict() for c in back.constraints] == [c.to_dict() for c in ski_image.constraints]
+    assert back.prior == ski_image.prior and len(back.prior) == 1
     assert np.array_equal(back.camera.K, ski_image.camera.K)
     with pytest.raises(GeoTrackError, match="no sequence file"):
         sim_scenes.Sequence.load(tmp_path / "missing.npz")
@@ -46,10 +47,44 @@ def test_render_uses_the_cache(scene_cache):
 _CONFIG_KEYS = ("scene", "seed", "n_frames", "width", "height", "fps", "noise_sigma", "shading")
 
 
+def test_an_older_format_in_the_cache_is_rendered_again_with_one_log_line(
+    scene_cache, caplog, monkeypatch
+):
+    kwargs = {"n_frames": 2, "width": 64, "height": 48, "seed": 6}
+    seq = sim_scenes.render("ski", **kwargs)
+    path = _cache.path_for({k: seq.config[k] for k in _CONFIG_KEYS})
+    monkeypatch.setattr(sim_scenes.sequence, "FORMAT_VERSION", 1)  # a file of format 1,
+    seq.save(path)
+    monkeypatch.undo()  # read by this code (format 2: the prior)
+    with pytest.raises(GeoTrackError, match="has sequence format 1; this code reads 2"):
+        sim_scenes.Sequence.load(path)
+    with caplog.at_level("WARNING", logger="sim_scenes"):
+        again = sim_scenes.render("ski", **kwargs)
+    (record,) = caplog.records
+    assert record.getMessage().startswith(f"re-rendering: cached sequence {path} is unreadable")
+    assert "format 1" in record.getMessage()
+    assert again.prior == seq.prior and np.array_equal(again.frames, seq.frames)
+    assert sim_scenes.Sequence.load(path).prior == seq.prior  # the cache entry is renewed
+
+
+def test_door_full_reuses_the_door_render(scene_cache):
+    kwargs = {"n_frames": 3, "width": 64, "height": 48, "seed": 0}
+    door = sim_scenes.render("door", **kwargs)
+    before = sorted(scene_cache.rglob("*.npz"))
+    full = sim_scenes.render("door-full", **kwargs)
+    assert sorted(scene_cache.rglob("*.npz")) == before  # nothing rendered, nothing written
+    assert np.array_equal(full.frames, door.frames) and np.array_equal(full.qpos, door.qpos)
+    assert full.tracked_joints == tuple(full.joint_names) and full.joint_names[0] == "root"
+    assert full.config["scene"] == "door-full" and full.config["variant_of"] == "door"
+    n = len(door.constraints)
+    assert [c.to_dict() for c in full.constraints[:n]] == [c.to_dict() for c in door.constraints]
+    assert full.prior[: len(door.prior)] == door.prior
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"name": "skii"}, "unknown scene 'skii'; known scenes: door, ski"),
+        ({"name": "skii"}, "unknown scene 'skii'; known scenes: door, door-full, ski"),
         ({"width": 0}, "width must be between 8 and 4096"),
         ({"height": 5000}, "height must be between 8 and 4096"),
         ({"width": 64.5}, "width must be an integer"),
@@ -66,13 +101,13 @@ def test_render_bad_input(kwargs, match):
 
 def test_cli_list(capsys):
     assert main(["list"]) == 0
-    assert capsys.readouterr().out.split() == ["door", "ski"]
+    assert capsys.readouterr().out.split() == ["door", "door-full", "ski"]
 
 
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["render", "bogus"], "unknown scene 'bogus'; known scenes: door, ski"),
+        (["render", "bogus"], "unknown scene 'bogus'; known scenes: door, door-full, ski"),
         (["render", "ski", "--width", "-4"], "width must be between 8 and 4096"),
     ],
 )
