@@ -37,7 +37,12 @@ truth (``constraints``), for surface estimation to find.
 Variant ``door-full`` (:func:`whole_body`): the same rendered sequence with every joint
 tracked (free root and all hinges), and the planted feet as what they are, fixed points:
 the heel and toe sites stay at their frame-0 positions (exactly: the root and the legs
-never move), which a user knows from the given first pose.
+never move), which a user knows from the given first pose. Chosen by measurement on dev
+seeds 0-5 at 640x480, 100 frames (2026-12-15, ``evaluate_sequence(whole_body(seq,
+feet=...), methods=["constrained"])``): with the feet, MPJPE over all 15 bodies was lower
+on every seed (median 1.05 mm, range 0.95-1.56, against 1.87 mm, 1.65-4.11, without) and
+the root position error fell from 1.6 to 0.05 mm RMS, while the hand's error rose slightly
+(median 1.6 mm against 1.1 mm; worse on 3 of the 6 seeds).
 """
 
 from __future__ import annotations

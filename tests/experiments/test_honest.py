@@ -6,9 +6,9 @@ only what its ``Method.reads`` declares (the true constraint description for the
 records and refuses any use, and the sequence's files cannot be rendered or loaded while a
 method runs, so its later qpos, depth and segmentation are out of reach.
 
-Short clips at 160x120 keep this under a minute: 12 frames of the ski (the slope estimate
-converges there), 24 of door-full (its circle is too short an arc there to estimate, which
-the method must say, while the planted feet still hold).
+Short clips at 160x120 keep this well under a minute (measured 20 s): 12 frames of the ski
+(the slope estimate converges there), 24 of door-full (its circle is too short an arc there
+to estimate, which the method must say, while the planted feet still hold).
 """
 
 import numpy as np
@@ -143,8 +143,9 @@ def test_estimated_holds_the_planted_feet_where_the_first_pose_puts_them(clips, 
     (feet,) = [p for p in seq.prior if p.family == "point"]
     start = ctx.model.site_positions(ctx.q0, feet.sites)
     moved = [ctx.model.site_positions(q, feet.sites) - start for q in out.qpos]
-    # The fixed points are constraint rows at weight 1 against the image rows, so they hold
-    # to first order, not exactly: measured 0.9 mm at most (2026-12-16, this clip); bar 3 mm.
-    assert np.max(np.linalg.norm(moved, axis=2)) < 3e-3
-    # 24 frames at 160x120 are too short an arc for the hand's circle: said, not hidden.
-    assert "grip_r: DEGENERATE" in out.note or "grip_r: CONVERGED" in out.note
+    # Fixed points are weighted rows beside the image rows, so they hold to first order, not
+    # exactly: measured 0.8 um at most (2026-12-15, this clip); bar 10 um.
+    assert np.max(np.linalg.norm(moved, axis=2)) < 1e-5
+    # Seed 0's door starts to open at frame 17: in 24 frames the hand moves 3.9 mm, too
+    # short an arc for a circle. The method says so and claims no surface.
+    assert out.note.startswith("grip_r: DEGENERATE") and out.surfaces == ()

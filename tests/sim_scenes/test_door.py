@@ -200,12 +200,15 @@ def test_prior_says_what_a_user_knows(motion):
 
 def test_planted_feet_are_fixed_points(body_model):
     """door-full's foot FixedPoints hold in every frame of the motion (the brief: 1e-6 m)."""
-    full = sim_scenes.render("door-full", width=32, height=24, seed=0, cache=False)
-    assert full.n_frames == N
+    seq = sim_scenes.render("door", width=32, height=24, seed=0, cache=False)
+    full = door.whole_body(seq)
+    assert full.n_frames == N and full.tracked_joints == tuple(seq.joint_names)
     fixed = [c for c in full.constraints if isinstance(c.surface, geotrack.FixedPoint)]
     assert [c.site for c in fixed] == list(door.FOOT_SITES)
     for c in fixed:
         # measured 0.0 m: the root and the legs never move (test_joint_limits_and_still_joints)
         assert np.max(c.surface.distance(_sites(body_model, full.qpos, c.site))) <= 1e-6
-    assert full.prior[-1] == geotrack.SurfacePrior(door.FOOT_SITES, "point")
-    assert full.tracked_joints == tuple(full.joint_names)
+    assert full.prior == (*door.prior(), geotrack.SurfacePrior(door.FOOT_SITES, "point"))
+    bare = door.whole_body(seq, feet=False)
+    assert [c.site for c in bare.constraints] == [door.GRIP_SITE] * 2
+    assert bare.prior == door.prior() and bare.tracked_joints == full.tracked_joints
