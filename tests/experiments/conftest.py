@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from experiments import methods as registry
-from geotrack import Camera, Cylinder, Plane, SiteConstraint
+from geotrack import Camera, Cylinder, Plane, SiteConstraint, SurfacePrior
 from sim_scenes import Sequence
 from sim_scenes.body import body_xml
 
@@ -54,6 +54,7 @@ def sequence():
         constraints=constraints,
         tracked_joints=tuple(names),
         config={"scene": "synthetic", "n_frames": T, "seed": 0},
+        prior=(SurfacePrior("grip_r", "circle", direction=(0.0, 0.0, 1.0)),),
     )
 
 

@@ -114,6 +114,7 @@ def test_methods_see_only_frames_camera_model_first_pose_and_constraints(sequenc
         "model",
         "q0",
         "constraints",
+        "prior",
         "callback",
         "weight_scale",
         "options_overrides",
@@ -121,6 +122,7 @@ def test_methods_see_only_frames_camera_model_first_pose_and_constraints(sequenc
     np.testing.assert_array_equal(ctx.q0, sequence.qpos[0])
     assert ctx.frames.shape == sequence.frames.shape
     assert ctx.constraints == sequence.constraints
+    assert ctx.prior == sequence.prior
 
 
 def test_a_method_that_fails_at_a_frame_is_lost_there(sequence, tmp_path):
