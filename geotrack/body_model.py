@@ -56,6 +56,7 @@ class BodyModel:
     def __init__(self, model: mujoco.MjModel, *, tracked_joints: Sequence[str] | None = None):
         self.model = model
         self._data = mujoco.MjData(model)
+        self._forward_q = None  # the pose whose kinematics self._data holds
         self.nq = int(model.nq)
         self.nv = int(model.nv)
         self.joint_names = _names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
@@ -151,9 +152,13 @@ class BodyModel:
     # -- kinematics -------------------------------------------------------------------
     def _forward(self, qpos) -> mujoco.MjData:
         d = self._data
-        d.qpos[:] = qpos
+        q = np.asarray(qpos, dtype=float)
+        if self._forward_q is not None and np.array_equal(self._forward_q, q):
+            return d  # the kinematics of this pose are already in d
+        d.qpos[:] = q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)  # needed by mj_jacBody / mj_jacSite
+        self._forward_q = q.copy()
         return d
 
     def body_positions(self, qpos) -> np.ndarray:

@@ -34,6 +34,7 @@ constraint description.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 import math
@@ -79,6 +80,7 @@ __all__ = [
     "Tracker",
     "track",
     "frame_status",
+    "frame_issues",
 ]
 
 log = logging.getLogger("geotrack")
@@ -166,6 +168,10 @@ class TrackerOptions:
     conflict_px : float
         DEGRADED (``constraint_conflict``) when the image alone would move a constrained
         site by more than this many pixels away from where the constraints hold it.
+    max_sensitivity_m, max_site_sensitivity_m : float
+        DEGRADED (``weakly_determined``) when the residual left at the final pose could move
+        the body origins (mean) or a constrained site by more than this, metres (see
+        ``FrameDiagnostics.sensitivity_m``).
     """
 
     iterations: int = 5
@@ -196,6 +202,8 @@ class TrackerOptions:
     min_texture: float = 0.1
     constraint_tolerance_m: float = 0.002
     conflict_px: float = 2.0
+    max_sensitivity_m: float = 0.02
+    max_site_sensitivity_m: float = 0.02
 
     def __post_init__(self):
         positive_int = ("iterations", "pyramid_levels", "point_stride", "max_points")
@@ -284,6 +292,10 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "the image pulls a constrained site away from where the constraints hold it",
     ),
+    "weakly_determined": (
+        FrameStatus.DEGRADED,
+        "the residual left could move the pose by more than the set bound",
+    ),
     "constraint_far_at_q0": (
         FrameStatus.DEGRADED,
         "a constrained site starts far (> 5 cm) from its locus at q0",
@@ -317,10 +329,10 @@ class FrameDiagnostics:
         (NaN without constraints)
     active_limits : tuple of str, joints held at a limit by the last solve
     rekeyed : tuple of str, bodies re-keyed after this frame
-    uncertainty_m : float, standard deviation of the body origins' positions implied by
-        the last solve (robust residual scale², inverse normal matrix), metres, mean over
-        the bodies that move
-    site_uncertainty_m : float, the same for the constrained sites (largest), metres
+    sensitivity_m : float, how far the residual left at the final pose could move the body
+        origins (a bound for coherent residuals, see ``Tracker._sensitivity``), metres,
+        mean over the bodies that move
+    site_sensitivity_m : float, the same for the constrained sites (largest), metres
     """
 
     iterations: int
@@ -339,8 +351,8 @@ class FrameDiagnostics:
     image_pull_px: float = float("nan")
     active_limits: tuple = ()
     rekeyed: tuple = ()
-    uncertainty_m: float = float("nan")
-    site_uncertainty_m: float = float("nan")
+    sensitivity_m: float = float("nan")
+    site_sensitivity_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -374,6 +386,50 @@ def frame_status(issues: Iterable[str]) -> FrameStatus:
             return s
         worst = s
     return worst
+
+
+def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...]:
+    """The documented rule from a frame's evidence to its issues (:data:`ISSUES`).
+
+    ``d.issues`` may already hold solver events (``non_finite``, ``diverged``,
+    ``constraint_far_at_q0``); the rest follows from the diagnostics:
+
+    ============================  =========================================================
+    ``few_points``                ``visible_fraction < min_points_fraction``
+    ``no_texture``                ``texture < min_texture``
+    ``photometric``               ``ncc < lost_ncc``
+    ``part_mismatch``             otherwise ``ncc_min < degraded_ncc``
+    ``constraint_unsatisfied``    ``constraint_distance_m > constraint_tolerance_m``
+    ``limit_vs_constraint``       that, while a joint limit is active
+    ``constraint_conflict``       ``image_pull_px > conflict_px``
+    ``weakly_determined``         ``sensitivity_m > max_sensitivity_m`` or
+                                  ``site_sensitivity_m > max_site_sensitivity_m``
+    ============================  =========================================================
+
+    NaN evidence (nothing measured) raises no issue of its own; a frame that failed is
+    LOST by its solver event.
+    """
+    o = options
+    issues = list(d.issues)
+    if any(ISSUES[i][0] is FrameStatus.LOST for i in issues):
+        return tuple(dict.fromkeys(issues))
+    if d.visible_fraction < o.min_points_fraction:
+        issues.append("few_points")  # occluded, or the model left the image
+    if d.texture < o.min_texture:
+        issues.append("no_texture")
+    if d.ncc < o.lost_ncc:
+        issues.append("photometric")
+    elif d.ncc_min < o.degraded_ncc:
+        issues.append("part_mismatch")
+    if d.constraint_distance_m > o.constraint_tolerance_m:
+        issues.append("constraint_unsatisfied")
+        if d.active_limits:
+            issues.append("limit_vs_constraint")
+    if d.image_pull_px > o.conflict_px:
+        issues.append("constraint_conflict")
+    if d.sensitivity_m > o.max_sensitivity_m or d.site_sensitivity_m > o.max_site_sensitivity_m:
+        issues.append("weakly_determined")
+    return tuple(dict.fromkeys(issues))
 
 
 def constraint_distance(body: BodyModel, q, constraints) -> float:
@@ -433,20 +489,26 @@ class _Template:
 
 
 def _level_indices(tpl: _Template, n_levels: int, min_body_points: int) -> list:
-    """Points used at each pyramid level: all at the finest; at level l the points on a
-    grid 2^l times coarser, except that a body keeps all its points when that would leave
-    it fewer than ``min_body_points`` (0: all points at every level)."""
+    """Points used at each pyramid level: all at the finest; at level l each body's points
+    on a grid up to 2^l times coarser, as coarse as leaves the body ``min_body_points``
+    (or all its points when it has fewer); 0: all points at every level."""
     out = [None]
     if min_body_points <= 0:
         return out + [None] * (n_levels - 1)
     body = tpl.points.body
-    counts_all = np.bincount(body, minlength=1)
+    nb = int(body.max()) + 1 if len(body) else 1
+    need = np.minimum(min_body_points, np.bincount(body, minlength=nb))
     for level in range(1, n_levels):
-        step = tpl.grid << level
-        keep = (tpl.uv[:, 0] % step == 0) & (tpl.uv[:, 1] % step == 0)
-        kept = np.bincount(body[keep], minlength=len(counts_all))
-        small = kept < np.minimum(min_body_points, counts_all)
-        keep |= small[body]
+        chosen = np.zeros(nb, int)  # per body: grid factor, 0 = not yet chosen
+        masks = {}
+        for f in [2**k for k in range(level, -1, -1)]:
+            step = tpl.grid * f
+            masks[f] = (tpl.uv[:, 0] % step == 0) & (tpl.uv[:, 1] % step == 0)
+            enough = np.bincount(body[masks[f]], minlength=nb) >= need
+            chosen[(chosen == 0) & (enough | (f == 1))] = f
+        keep = np.zeros(len(body), bool)
+        for f, mask in masks.items():
+            keep |= mask & (chosen[body] == f)
         out.append(np.flatnonzero(keep))
     return out
 
@@ -687,18 +749,33 @@ class Tracker:
             vis = self._visible(tpl, q_pred)
         fit = self._align(stacks, self._finish(tpl.subset(vis)) if not vis.all() else tpl, q_pred)
         q = fit["q"]
-        issues = list(fit["issues"])
-        dist = constraint_distance(self.body, q, self.constraints)
-        if self.constraints and dist > opt.constraint_tolerance_m:
-            issues.append("constraint_unsatisfied")
-            if fit["active_limits"]:
-                issues.append("limit_vs_constraint")
+        diag = FrameDiagnostics(
+            iterations=fit["iterations"],
+            residual=fit["residual"],
+            n_points=fit["n_used"],
+            constraint_distance_m=constraint_distance(self.body, q, self.constraints),
+            status=FrameStatus.OK,
+            seconds=0.0,
+            issues=tuple(fit["issues"]),
+            ncc=fit["ncc"],
+            ncc_min=fit["ncc_min"],
+            ncc_min_body=fit["ncc_min_body"],
+            inlier_fraction=fit["inliers"],
+            visible_fraction=fit["n_used"] / max(self._n_first, 1),
+            texture=fit["texture"] / self._texture_first,
+            image_pull_px=fit["pull_px"],
+            active_limits=fit["active_limits"],
+            sensitivity_m=fit["sensitivity"],
+            site_sensitivity_m=fit["site_sensitivity"],
+        )
+        issues = frame_issues(diag, opt)
         status = frame_status(issues)
         rekeyed = ()
         if opt.reference:
+            healthy = status is not FrameStatus.LOST  # DEGRADED frames may re-key
             if opt.template_refresh and status is FrameStatus.OK:
                 tpl = self._refresh(tpl, stacks, q)
-            bodies = self._due(tpl, vis, q, q_pred, fit) if status is FrameStatus.OK else None
+            bodies = self._due(tpl, vis, q, q_pred, fit) if healthy else None
             if bodies is not None and bodies.any():
                 tpl = self._rekey(tpl, stacks, q, q_pred, bodies)
                 rekeyed = tuple(self._body_names[b] for b in np.flatnonzero(bodies))
@@ -710,27 +787,14 @@ class Tracker:
                 "frame %d: %s (%s)",
                 self.index,
                 status.name,
-                "; ".join(f"{i}: {ISSUES[i][1]}" for i in dict.fromkeys(issues)),
+                "; ".join(f"{i}: {ISSUES[i][1]}" for i in issues),
             )
-        diag = FrameDiagnostics(
-            iterations=fit["iterations"],
-            residual=fit["residual"],
-            n_points=fit["n_used"],
-            constraint_distance_m=dist,
+        diag = dataclasses.replace(
+            diag,
             status=status,
-            seconds=time.perf_counter() - start,
-            issues=tuple(dict.fromkeys(issues)),
-            ncc=fit["ncc"],
-            ncc_min=fit["ncc_min"],
-            ncc_min_body=fit["ncc_min_body"],
-            inlier_fraction=fit["inliers"],
-            visible_fraction=fit["n_used"] / max(self._n_first, 1),
-            texture=fit["texture"] / self._texture_first,
-            image_pull_px=fit["pull_px"],
-            active_limits=fit["active_limits"],
+            issues=issues,
             rekeyed=rekeyed,
-            uncertainty_m=fit["sigma"],
-            site_uncertainty_m=fit["site_sigma"],
+            seconds=time.perf_counter() - start,
         )
         return FrameResult(self.index, q.copy(), diag)
 
@@ -830,7 +894,6 @@ class Tracker:
         opt = self.opt
         body = self.body
         R = self.camera.R
-        issues = []
         q = q_pred.copy()
         iterations = 0
         nbody = body.model.nbody
@@ -888,20 +951,9 @@ class Tracker:
             self.gain = [g for g, _ in reversed(gains)]
             self.offset = [o for _, o in reversed(gains)]
         out = self._evidence(stacks, tpl, q, M_pix, mu, A)
-        out.update(self._uncertainty(q, M, jacp, out["sigma_r"]))
-        self._debug = (M, out["sigma_r"], tpl, A, rho, jacp)
-        if out["n_used"] < opt.min_points_fraction * self._n_first:
-            issues.append("few_points")  # occluded, or the model left the image
-        if out["texture"] < opt.min_texture * self._texture_first:
-            issues.append("no_texture")
-        if out["ncc"] < opt.lost_ncc:
-            issues.append("photometric")
-        elif out["mismatch"].any():
-            issues.append("part_mismatch")
-        if out["pull_px"] > opt.conflict_px:
-            issues.append("constraint_conflict")
+        out.update(self._sensitivity(q, M, A, rho, jacp, out["sigma_r"]))
         names = [self.body.joint_names[j] for j in self._dof_joints[active]]
-        out.update(q=q, iterations=iterations, issues=issues, active_limits=tuple(names))
+        out.update(q=q, iterations=iterations, issues=[], active_limits=tuple(names))
         return out
 
     @property
@@ -925,8 +977,8 @@ class Tracker:
             pull_px=float("nan"),
             active_limits=(),
             mismatch=np.zeros(nbody, bool),
-            sigma=float("nan"),
-            site_sigma=float("nan"),
+            sensitivity=float("nan"),
+            site_sensitivity=float("nan"),
         )
 
     def _evidence(self, stacks, tpl: _Template, q, M_pix, mu, A_last) -> dict:
@@ -986,27 +1038,33 @@ class Tracker:
             pull_px=pull,
         )
 
-    def _uncertainty(self, q, M, jacp, sigma_r) -> dict:
-        """Position standard deviations implied by the normal matrix M of the last solve:
-        body origins (mean over moving bodies) and constrained sites (largest), metres."""
+    def _sensitivity(self, q, M, A, rho, jacp, sigma_r) -> dict:
+        """How far the residual left at the final pose could move the solution: for a
+        point with Jacobian J the last step is ``J M⁻¹ Aᵀ ρ r``, and over every residual
+        field with ``|r_i| ≤ σ`` (σ the robust residual scale) its largest value along an
+        axis is ``σ Σ_i |(J M⁻¹ Aᵀ ρ)_i|``; the norm over the three axes, metres. Unlike a
+        standard deviation (residuals independent, shrinking with 1/√N) this bounds a
+        coherent residual — shading, resampling, a slightly wrong model — the kind that
+        biases a direct alignment. Body origins (mean over moving bodies) and constrained
+        sites (largest)."""
         try:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
-            return dict(sigma=float("nan"), site_sigma=float("nan"))
+            return dict(sensitivity=float("nan"), site_sensitivity=float("nan"))
+        Aw = A * rho[:, None]
 
-        def sd(J):  # (k, 3, n) -> (k,) largest-axis standard deviation
-            X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)
-            cov = (J.reshape(-1, J.shape[2]) @ X).reshape(len(J), 3, len(J), 3)
-            cov = cov[np.arange(len(J)), :, np.arange(len(J)), :]
-            return sigma_r * np.sqrt(np.linalg.eigvalsh(cov)[:, -1].clip(0))
+        def bound(J):  # (k, 3, n) -> (k,)
+            X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)  # (n, 3k)
+            per_axis = sigma_r * np.abs(Aw @ X).sum(axis=0).reshape(len(J), 3)
+            return np.linalg.norm(per_axis, axis=1)
 
         moving = np.flatnonzero(self._movable)
-        sigma = float(np.mean(sd(jacp[moving]))) if len(moving) else float("nan")
+        body = float(np.mean(bound(jacp[moving]))) if len(moving) else float("nan")
         site = float("nan")
         if self.constraints:
             _, jac = self.body.site_jacobians(q, [c.site for c in self.constraints])
-            site = float(np.max(sd(jac)))
-        return dict(sigma=sigma, site_sigma=site)
+            site = float(np.max(bound(jac)))
+        return dict(sensitivity=body, site_sensitivity=site)
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
         """Pixels a constrained site would move if the image alone took one more
