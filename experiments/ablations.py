@@ -30,10 +30,9 @@ import pandas as pd
 
 import geotrack
 from experiments import figures as F
-from experiments.io import save_figure, write_csv
-from experiments.runner import evaluate_sequence, subsample
+from experiments.executor import Render, Track, default_store, run_tasks
+from experiments.io import save_figure, staged_dir, write_csv
 from geotrack.errors import GeoTrackError
-from geotrack.surfaces import SiteConstraint
 
 __all__ = [
     "WEIGHTS",
@@ -91,118 +90,78 @@ def component_overrides(options=None) -> dict[str, dict]:
     return dict(COMPONENTS)
 
 
-def aggregate(runs: pd.DataFrame, keys) -> pd.DataFrame:
-    """Median and min–max over seeds of :data:`METRICS`, per ``keys``."""
+def aggregate(runs: pd.DataFrame, keys, metrics=METRICS) -> pd.DataFrame:
+    """Median and min–max over seeds of ``metrics``, per ``keys``; ``lost_runs`` counts
+    the runs with a lost frame (``lost_frame >= 0``)."""
     keys = list(keys)
-    cols = [c for c in METRICS if c in runs]
-    g = runs.groupby(keys, sort=False)[cols]
-    med, lo, hi = g.median(), g.min(), g.max()
+    cols = [c for c in metrics if c in runs]
+    g = runs.groupby(keys, sort=False)
+    med, lo, hi = g[cols].median(), g[cols].min(), g[cols].max()
     out = med.join(lo.add_suffix("_min")).join(hi.add_suffix("_max"))
     out["n_seeds"] = g.size()
+    if "lost_frame" in runs:
+        out["lost_runs"] = g["lost_frame"].apply(lambda v: int((v >= 0).sum()))
     return out.reset_index()
 
 
-def _render(scene, seed, **kw):
-    from experiments.run import render_scene
-
-    return render_scene(scene, seed=seed, **kw)
-
-
-def _seeds(seed: int, seeds: int, noise: float) -> list[int]:
-    return list(range(seed, seed + seeds)) if noise > 0 else [seed]
+def _seeds(seed: int, seeds, noise: float) -> list[int]:
+    """Render seeds of one setting: noisy settings run every seed of ``seeds`` (default
+    ``seed, seed+1, seed+2``), noise-free ones the first (the render seed varies the scene
+    as well as the noise)."""
+    seeds = list(seeds) if seeds else list(range(seed, seed + 3))
+    return seeds if noise > 0 else seeds[:1]
 
 
-def _rows(results, **tags) -> list[dict]:
-    return [{**tags, **r.summary} for r in results.values()]
-
-
-def _reweighted(seq, w: float):
-    return dataclasses.replace(
-        seq, constraints=tuple(SiteConstraint(c.site, c.surface, w) for c in seq.constraints)
-    )
-
-
-def _sweep(
-    kind,
-    scene,
-    *,
-    seed,
-    seeds,
-    methods,
-    n_frames,
-    width,
-    height,
-    noise_sigma,
-    shading,
-    progress,
-    jobs,
-):
-    """Run the sweep; returns (runs table, parameter column name)."""
+def _tasks(kind, scene, *, seed, seeds, methods, n_frames, width, height, noise_sigma, shading):
+    """The sweep's tasks and its parameter column name."""
     render = dict(n_frames=n_frames, width=width, height=height, shading=shading)
-    ev = dict(methods=methods, progress=progress, jobs=jobs)
-    rows: list[dict] = []
+
+    def tasks(r: Render, **kw):
+        tags = kw.pop("tags")
+        return [Track(r, m, tags={**tags, "seed": r.seed}, **kw) for m in methods]
+
+    out: list[Track] = []
     if kind == "weights":
         for s in _seeds(seed, seeds, noise_sigma):
-            seq = _render(scene, s, noise_sigma=noise_sigma, **render)
+            r = Render(scene, s, noise_sigma=noise_sigma, **render)
             for w in WEIGHTS:
-                rows += _rows(evaluate_sequence(_reweighted(seq, w), **ev), weight=w, seed=s)
-        return pd.DataFrame(rows), "weight"
+                out += tasks(r, weight=w, tags={"weight": w})
+        return out, "weight"
     if kind == "noise":
         for sigma in NOISE_SIGMAS:
             for s in _seeds(seed, seeds, sigma):
-                seq = _render(scene, s, noise_sigma=sigma, **render)
-                rows += _rows(evaluate_sequence(seq, **ev), noise_sigma=sigma, seed=s)
-        return pd.DataFrame(rows), "noise_sigma"
+                out += tasks(
+                    Render(scene, s, noise_sigma=sigma, **render), tags={"noise_sigma": sigma}
+                )
+        return out, "noise_sigma"
     if kind == "shading":
         for shade in (True, False):
             for s in _seeds(seed, seeds, noise_sigma):
-                seq = _render(scene, s, noise_sigma=noise_sigma, **{**render, "shading": shade})
-                rows += _rows(evaluate_sequence(seq, **ev), shading=shade, seed=s)
-        return pd.DataFrame(rows), "shading"
+                r = Render(scene, s, noise_sigma=noise_sigma, **{**render, "shading": shade})
+                out += tasks(r, tags={"shading": shade})
+        return out, "shading"
     if kind == "speed":
         for s in _seeds(seed, seeds, noise_sigma):
-            full = _render(scene, s, noise_sigma=noise_sigma, **render)
+            r = Render(scene, s, noise_sigma=noise_sigma, **render)
             for stride in STRIDES:
-                rows += _rows(
-                    evaluate_sequence(subsample(full, stride), **ev), stride=stride, seed=s
-                )
-        return pd.DataFrame(rows), "stride"
+                out += tasks(r, stride=stride, tags={"stride": stride})
+        return out, "stride"
     if kind == "components":
         overrides = {"none (default)": {}, **component_overrides()}
         for s in _seeds(seed, seeds, noise_sigma):
-            seq = _render(scene, s, noise_sigma=noise_sigma, **render)
+            r = Render(scene, s, noise_sigma=noise_sigma, **render)
             for name, ov in overrides.items():
-                res = evaluate_sequence(seq, options_overrides=ov, **ev)
-                rows += _rows(res, component_off=name, override=repr(ov), seed=s)
-        return pd.DataFrame(rows), "component_off"
+                out += tasks(
+                    r, options_overrides=ov, tags={"component_off": name, "override": repr(ov)}
+                )
+        return out, "component_off"
+    if kind == "rounds":
+        return tasks(Render(scene, seed, noise_sigma=noise_sigma, **render), tags={}), "round"
     raise GeoTrackError(f"unknown ablation {kind!r}")
 
 
-def _rounds(
-    scene,
-    out: Path,
-    *,
-    seed,
-    methods,
-    n_frames,
-    width,
-    height,
-    noise_sigma,
-    shading,
-    progress,
-    jobs,
-) -> Path:
-    seq = _render(
-        scene,
-        seed,
-        n_frames=n_frames,
-        width=width,
-        height=height,
-        noise_sigma=noise_sigma,
-        shading=shading,
-    )
-    res = evaluate_sequence(seq, methods=methods, progress=progress, jobs=jobs)
-    table = pd.concat([r.surfaces for r in res.values() if len(r.surfaces)], ignore_index=True)
+def _write_rounds(out: Path, scene: str, results) -> Path:
+    table = pd.concat([r.surfaces for r in results if len(r.surfaces)], ignore_index=True)
     if table.empty:
         raise GeoTrackError(
             "ablate rounds: no method estimated a surface (use --methods estimated)"
@@ -285,7 +244,7 @@ def run_ablation(
     *,
     out,
     seed=0,
-    seeds=3,
+    seeds=None,
     methods=None,
     n_frames=None,
     width=None,
@@ -293,31 +252,64 @@ def run_ablation(
     noise_sigma=0.0,
     shading=True,
     progress=True,
-    jobs=1,
+    workers=1,
+    scheduler=None,
+    resume=True,
+    cells=None,
 ) -> Path:
-    """Run one ablation on one scene; returns the aggregated CSV's path."""
-    out = Path(out)
+    """Run one ablation on one scene; returns the aggregated CSV's path.
+
+    ``seeds`` (a list) are the render seeds of the noisy settings (default ``seed`` to
+    ``seed + 2``); the tasks run on :func:`experiments.executor.run_tasks` with ``workers``
+    or on ``scheduler``, finished ones kept for a rerun (``resume``).
+    """
+    if kind == "robustness":
+        from experiments.robustness import run_robustness
+
+        return run_robustness(
+            [scene],
+            out=out,
+            seeds=seeds,
+            cells_patterns=cells,
+            methods=methods,
+            n_frames=n_frames,
+            progress=progress,
+            workers=workers,
+            scheduler=scheduler,
+            resume=resume,
+        )[0]
     methods = list(methods or _DEFAULT_METHODS[kind])
-    common = dict(
+    tasks, param = _tasks(
+        kind,
+        scene,
         seed=seed,
+        seeds=seeds,
         methods=methods,
         n_frames=n_frames,
         width=width,
         height=height,
         noise_sigma=noise_sigma,
         shading=shading,
-        progress=progress,
-        jobs=jobs,
     )
-    if kind == "rounds":
-        return _rounds(scene, out, **common)
-    runs, param = _sweep(kind, scene, seeds=seeds, **common)
-    runs.insert(0, "scene", scene)
-    write_csv(out / f"{kind}_{scene}_runs.csv", runs, float_format="%.6g")
-    agg = aggregate(runs, [param, "method"])
-    agg.insert(0, "scene", scene)
-    path = write_csv(out / f"{kind}_{scene}.csv", agg, float_format="%.6g")
-    fig = _plot(agg, param, scene, kind)
-    save_figure(fig, out / f"{kind}_{scene}.png")
-    plt.close(fig)
-    return path
+    results = _execute(tasks, workers, scheduler, progress, resume, f"{kind} {scene}")
+    with staged_dir(out) as tmp:
+        if kind == "rounds":
+            _write_rounds(tmp, scene, results)
+        else:
+            runs = pd.DataFrame([r.summary for r in results])
+            runs.insert(0, "scene", scene)
+            write_csv(tmp / f"{kind}_{scene}_runs.csv", runs, float_format="%.6g")
+            agg = aggregate(runs, [param, "method"])
+            agg.insert(0, "scene", scene)
+            write_csv(tmp / f"{kind}_{scene}.csv", agg, float_format="%.6g")
+            fig = _plot(agg, param, scene, kind)
+            save_figure(fig, tmp / f"{kind}_{scene}.png")
+            plt.close(fig)
+    return Path(out) / f"{kind}_{scene}.csv"
+
+
+def _execute(tasks, workers, scheduler, progress, resume, desc) -> list:
+    store = default_store() if resume else None
+    return run_tasks(
+        tasks, workers=workers, scheduler=scheduler, store=store, progress=progress, desc=desc
+    )

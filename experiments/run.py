@@ -3,18 +3,29 @@
 Usage::
 
     python -m experiments.run ski|door|all [--frames N] [--seed S] [--width W --height H]
-        [--noise SIGMA] [--no-shading] [--methods a,b] [--out DIR] [--jobs J] [--no-progress]
+        [--noise SIGMA] [--no-shading] [--methods a,b] [--out DIR] [--workers N]
+        [--scheduler tcp://HOST:PORT] [--no-progress]
+    python -m experiments.run benchmark [--scenes ski,door] [--seeds 100-109] [--methods a,b]
+        [--frames N] [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]
     python -m experiments.run ablate weights|noise|shading|speed|components|rounds ski|door|all
-        [same options] [--seeds K]
+        [same options] [--seeds 0-2]
+    python -m experiments.run ablate robustness ski|door|all [--seeds 0-4] [--cells PATTERNS]
+        [--frames N] [--workers N | --scheduler ...]
 
-``results/<scene>/`` gets the files listed in :mod:`experiments.report`; ablations write
-``results/ablations/<kind>_<scene>.csv`` and ``.png`` (see :mod:`experiments.ablations`).
+Outputs go to ``--out`` or under ``./results/`` of the current directory: ``<scene>/`` gets
+the files listed in :mod:`experiments.report` (plus SHA256SUMS of the trajectories);
+``benchmark/`` the leaderboard (:mod:`experiments.benchmark`); ``ablations/`` the
+``<kind>_<scene>.csv`` and ``.png`` (:mod:`experiments.ablations`,
+:mod:`experiments.robustness`). ``--jobs`` is an alias of ``--workers``. Everything
+parallel runs on :mod:`experiments.executor`. Ctrl-C exits with 130 and leaves no
+half-written file.
 Library use: :func:`run_scene` returns a :class:`SceneResult` (and writes only if ``out``).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import platform
 import subprocess
@@ -28,16 +39,22 @@ import pandas as pd
 
 import geotrack
 from experiments import report
-from experiments.cli import Parser, UsageError, nonneg_float, nonneg_int, positive_int
-from experiments.io import write_json
+from experiments.cli import (
+    Parser,
+    UsageError,
+    nonneg_float,
+    nonneg_int,
+    positive_int,
+    seed_list,
+)
+from experiments.io import staged_dir, write_json, write_text
 from experiments.methods import METHODS, get_methods
 from experiments.runner import MethodResult, evaluate_sequence
 from geotrack.errors import GeoTrackError
 
-__all__ = ["SceneResult", "run_scene", "render_scene", "parser", "run", "main", "RESULTS"]
+__all__ = ["SceneResult", "run_scene", "render_scene", "parser", "run", "main"]
 
-RESULTS = Path(__file__).resolve().parent.parent / "results"
-ABLATIONS = ("weights", "noise", "shading", "speed", "components", "rounds")
+ABLATIONS = ("weights", "noise", "shading", "speed", "components", "rounds", "robustness")
 _PACKAGES = (
     "numpy",
     "scipy",
@@ -131,20 +148,46 @@ def _versions() -> dict:
 
 
 def _git() -> dict:
+    """The commit the numbers belong to and whether its code was modified.
+
+    ``results/`` is left out of the dirty check: a run rewrites committed results before
+    run.json is written, which says nothing about the code that made them. Outside a git
+    checkout (an installed package) both are None.
+    """
     root = Path(__file__).resolve().parent.parent
 
     def git(*args):
-        return subprocess.run(
+        proc = subprocess.run(
             ["git", *args], cwd=root, capture_output=True, text=True, timeout=10, check=False
-        ).stdout.strip()
+        )
+        if proc.returncode != 0:
+            raise OSError(proc.stderr.strip())
+        return proc.stdout.rstrip("\n")
 
     try:
+        changed = git(
+            "status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)results"
+        )
         return {
             "commit": git("rev-parse", "HEAD"),
-            "dirty": bool(git("status", "--porcelain", "--untracked-files=no")),
+            "dirty": bool(changed),
+            "modified": [line[3:] for line in changed.splitlines()],
         }
     except (OSError, subprocess.SubprocessError):
-        return {"commit": None, "dirty": None}
+        return {"commit": None, "dirty": None, "modified": []}
+
+
+def write_checksums(out: Path, under: str) -> Path:
+    """``out/SHA256SUMS`` of every file under ``out/under`` (``sha256sum -c`` format).
+
+    The per-frame files themselves are regenerated, not committed; the sums say whether a
+    regenerated set is the one the committed summaries came from.
+    """
+    lines = []
+    for f in sorted(p for p in (out / under).rglob("*") if p.is_file()):
+        digest = hashlib.sha256(f.read_bytes()).hexdigest()
+        lines.append(f"{digest}  {f.relative_to(out).as_posix()}")
+    return write_text(out / "SHA256SUMS", "\n".join(lines) + "\n")
 
 
 def _machine() -> dict:
@@ -185,6 +228,7 @@ def run_scene(
     methods=None,
     out=None,
     jobs=1,
+    scheduler=None,
     progress=True,
     figures=True,
     trajectories=True,
@@ -201,7 +245,9 @@ def run_scene(
     out : path, optional
         Results directory to write (metrics, summary, run.json, trajectories, figures).
     jobs : int
-        Parallel worker processes, one method each.
+        Worker processes of a local Dask cluster, one method a task (1: this process).
+    scheduler : str, optional
+        Address of a running Dask scheduler instead.
 
     Returns
     -------
@@ -224,7 +270,7 @@ def run_scene(
         seq, name = scene, dict(scene.config).get("scene", "sequence")
     kwargs = {} if lost_mm is None else {"lost_mm": lost_mm}
     results: dict[str, MethodResult] = evaluate_sequence(
-        seq, methods=chosen, jobs=jobs, progress=progress, **kwargs
+        seq, methods=chosen, jobs=jobs, scheduler=scheduler, progress=progress, **kwargs
     )
     summary = pd.DataFrame([r.summary for r in results.values()])
     config = dict(seq.config)
@@ -233,13 +279,15 @@ def run_scene(
     if out is not None:
         out = Path(out)
         model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
-        report.write_tables(out, name, results, config)
-        if trajectories:
-            report.write_trajectories(out, seq, model, results)
-        if figures:
-            report.write_figures(out, seq, model, results)
-        wall = time.perf_counter() - t0
-        write_json(out / "run.json", run_metadata(config, wall, chosen))
+        with staged_dir(out) as tmp:
+            report.write_tables(tmp, name, results, config)
+            if trajectories:
+                report.write_trajectories(tmp, seq, model, results)
+                write_checksums(tmp, "trajectories")
+            if figures:
+                report.write_figures(tmp, seq, model, results)
+            wall = time.perf_counter() - t0
+            write_json(tmp / "run.json", run_metadata(config, wall, chosen))
     return SceneResult(name, seq, results, summary, config, out, wall)
 
 
@@ -250,13 +298,14 @@ def parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="python -m experiments.run",
         description="Render a scene, track it with every method, write results/<scene>/; "
-        "or run an ablation: ablate {" + ",".join(ABLATIONS) + "} SCENE.",
+        "run the benchmark (scenes x seeds x methods, medians with CIs); or an ablation: "
+        "ablate {" + ",".join(ABLATIONS) + "} SCENE.",
     )
     p.add_argument(
         "target",
         nargs="+",
-        metavar="SCENE | ablate KIND SCENE",
-        help="a scene name (ski, door), 'all', or 'ablate KIND SCENE'",
+        metavar="SCENE | benchmark | ablate KIND SCENE",
+        help="a scene name (ski, door), 'all', 'benchmark', or 'ablate KIND SCENE'",
     )
     p.add_argument(
         "--frames",
@@ -267,9 +316,22 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=nonneg_int, default=0, help="render seed (default 0)")
     p.add_argument(
         "--seeds",
-        type=positive_int,
-        default=3,
-        help="ablations: seeds per noisy setting (default 3)",
+        type=seed_list,
+        default=None,
+        help="seeds, e.g. 100-109 or 100,101 (benchmark: default the test seeds 100-109; "
+        "ablate robustness: 0-4; other ablations: the noisy settings' seeds, default "
+        "SEED to SEED+2)",
+    )
+    p.add_argument(
+        "--scenes",
+        default=None,
+        help="benchmark: comma-separated scenes (default all: " + ", ".join(scene_names()) + ")",
+    )
+    p.add_argument(
+        "--cells",
+        default=None,
+        help="ablate robustness: comma-separated cell names or shell patterns, "
+        "e.g. '640x480_*' (default all 24)",
     )
     p.add_argument("--width", type=positive_int, default=None, help="image width, px")
     p.add_argument("--height", type=positive_int, default=None, help="image height, px")
@@ -288,9 +350,28 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--out",
         default=None,
-        help="output directory (default results/<scene> or results/ablations)",
+        help="output directory (default ./results/<scene>, ./results/benchmark or "
+        "./results/ablations under the current directory)",
     )
-    p.add_argument("--jobs", type=positive_int, default=1, help="parallel processes")
+    p.add_argument(
+        "--workers",
+        "--jobs",
+        dest="workers",
+        type=positive_int,
+        default=None,
+        help="worker processes of a local Dask cluster (default 1: run in this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler, tcp://HOST:PORT (instead of --workers)",
+    )
+    p.add_argument(
+        "--no-resume",
+        action="store_true",
+        help="benchmark and ablations: run every task again instead of reusing finished "
+        "ones from $GEOTRACK_CACHE/runs",
+    )
     p.add_argument(
         "--lost-mm",
         type=nonneg_float,
@@ -302,8 +383,15 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _targets(args) -> tuple[str | None, list[str]]:
-    """(ablation kind or None, scene names) from the positional arguments."""
+    """(ablation kind, "benchmark" or None; scene names) from the positional arguments."""
     words = list(args.target)
+    names = scene_names()
+    if words[0] == "benchmark":
+        if len(words) != 1:
+            raise UsageError(
+                f"benchmark takes no scene (use --scenes a,b); got {' '.join(words)!r}"
+            )
+        return "benchmark", _names(args.scenes, names, "--scenes") if args.scenes else names
     kind = None
     if words[0] == "ablate":
         if len(words) != 3:
@@ -316,11 +404,20 @@ def _targets(args) -> tuple[str | None, list[str]]:
         words = words[2:]
     if len(words) != 1:
         raise UsageError(f"expected one scene name or 'all'; got {' '.join(words)!r}")
-    names = scene_names()
     scene = words[0]
     if scene != "all" and scene not in names:
         raise UsageError(f"unknown scene {scene!r}; valid: {', '.join(names)}, all")
     return kind, names if scene == "all" else [scene]
+
+
+def _names(text: str, valid, option: str) -> list[str]:
+    chosen = [w.strip() for w in text.split(",") if w.strip()]
+    unknown = [w for w in chosen if w not in valid]
+    if not chosen or unknown:
+        raise UsageError(
+            f"unknown name(s) {unknown or text!r} in {option}; valid: {', '.join(valid)}"
+        )
+    return chosen
 
 
 def _check(args) -> list[str] | None:
@@ -328,49 +425,117 @@ def _check(args) -> list[str] | None:
         raise UsageError("give both --width and --height, or neither")
     if args.frames is not None and args.frames < 3:
         raise UsageError(f"--frames must be at least 3 (a tracked clip); got {args.frames}")
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise UsageError("give --workers or --scheduler, not both")
+        if "://" not in args.scheduler:
+            raise UsageError(
+                f"--scheduler needs an address like tcp://127.0.0.1:8786; got {args.scheduler!r}"
+            )
+    if args.target[:2] == ["ablate", "robustness"]:
+        given = [
+            o
+            for o, v in (
+                ("--width", args.width),
+                ("--noise", args.noise),
+                ("--no-shading", args.no_shading),
+            )
+            if v
+        ]
+        if given:
+            raise UsageError(
+                f"ablate robustness sets resolution, shading and noise per cell; drop "
+                f"{', '.join(given)} and choose cells with --cells"
+            )
+    elif args.cells is not None:
+        raise UsageError("--cells is for 'ablate robustness' only")
+    if args.scenes is not None and args.target[0] != "benchmark":
+        raise UsageError("--scenes is for 'benchmark' only; give the scene as SCENE")
     if args.methods is None:
         return None
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in METHODS]
-    if not methods or unknown:
-        raise UsageError(
-            f"unknown method(s) {unknown or args.methods!r} in --methods; "
-            f"valid: {', '.join(METHODS)}"
-        )
-    return methods
+    return _names(args.methods, list(METHODS), "--methods")
+
+
+def _results(args, name: str) -> Path:
+    """The output directory: --out, else ./results/<name> (never inside the package)."""
+    return Path(args.out) if args.out else Path.cwd() / "results" / name
 
 
 def run(args) -> int:
     """Execute parsed arguments; returns the exit code."""
     methods = _check(args)
     kind, scenes = _targets(args)
-    common = dict(
-        n_frames=args.frames,
-        width=args.width,
-        height=args.height,
-        noise_sigma=args.noise,
-        shading=not args.no_shading,
-        progress=not args.no_progress,
-        jobs=args.jobs,
-    )
+    execution = dict(workers=args.workers or 1, scheduler=args.scheduler)
+    progress = not args.no_progress
+    if kind == "benchmark":
+        from experiments import benchmark
+
+        out = _results(args, "benchmark")
+        board, _ = benchmark.run_benchmark(
+            scenes,
+            out=out,
+            seeds=args.seeds or benchmark.TEST_SEEDS,
+            methods=methods or list(METHODS),
+            n_frames=args.frames,
+            width=args.width,
+            height=args.height,
+            progress=progress,
+            resume=not args.no_resume,
+            metadata=run_metadata,
+            **execution,
+        )
+        print((out / "leaderboard.md").read_text(encoding="utf-8"))
+        print(f"benchmark: wrote {out}")
+        return 0
     if kind is not None:
         from experiments import ablations
 
-        out = Path(args.out) if args.out else RESULTS / "ablations"
+        out = _results(args, "ablations")
+        sweep = dict(
+            out=out,
+            seeds=args.seeds,
+            methods=methods,
+            n_frames=args.frames,
+            progress=progress,
+            resume=not args.no_resume,
+            **execution,
+        )
+        if kind == "robustness":
+            from experiments.robustness import run_robustness
+
+            cells = args.cells.split(",") if args.cells else None
+            for path in run_robustness(scenes, cells_patterns=cells, **sweep):
+                print(f"robustness matrix: {path}")
+            return 0
         for scene in scenes:
             path = ablations.run_ablation(
-                kind, scene, out=out, seed=args.seed, seeds=args.seeds, methods=methods, **common
+                kind,
+                scene,
+                seed=args.seed,
+                width=args.width,
+                height=args.height,
+                noise_sigma=args.noise,
+                shading=not args.no_shading,
+                **sweep,
             )
             print(f"{kind} ablation of {scene}: {path}")
         return 0
     for scene in scenes:
-        out = (
-            Path(args.out) / scene
-            if args.out and len(scenes) > 1
-            else (Path(args.out) if args.out else RESULTS / scene)
-        )
+        out = _results(args, scene) / (scene if args.out and len(scenes) > 1 else "")
         result = run_scene(
-            scene, seed=args.seed, methods=methods, out=out, lost_mm=args.lost_mm, **common
+            scene,
+            seed=args.seed,
+            methods=methods,
+            out=out,
+            lost_mm=args.lost_mm,
+            n_frames=args.frames,
+            width=args.width,
+            height=args.height,
+            noise_sigma=args.noise,
+            shading=not args.no_shading,
+            progress=progress,
+            jobs=execution["workers"],
+            scheduler=args.scheduler,
         )
         print(report.markdown_table(result.summary, report.SUMMARY_COLUMNS))
         print(f"{scene}: wrote {out} in {result.wall_s:.1f} s")
@@ -387,6 +552,13 @@ def main(argv=None) -> int:
     except GeoTrackError as exc:
         print(f"experiments.run: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(
+            "experiments.run: interrupted; no result file was written (finished sweep runs "
+            "are kept in $GEOTRACK_CACHE/runs: rerun to continue)",
+            file=sys.stderr,
+        )
+        return 130
 
 
 if __name__ == "__main__":

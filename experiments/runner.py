@@ -1,18 +1,16 @@
 """Run registered methods on a rendered sequence and score them (no file output here).
 
 :func:`evaluate_sequence` is the library layer under :mod:`experiments.run`: it runs every
-method (optionally in parallel processes), shows a tqdm bar per method, and returns the
-outputs with their per-frame tables, summary rows and surface tables.
+method — in this process, or with ``jobs > 1`` as tasks on a Dask LocalCluster
+(:mod:`experiments.executor`, the one parallel path) — shows a tqdm bar per method (or per
+finished task), and returns the outputs with their per-frame tables, summary rows and
+surface tables.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing
-import pickle
-import tempfile
-from dataclasses import dataclass, field
-from pathlib import Path
+import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -21,9 +19,11 @@ from tqdm import tqdm
 
 import geotrack
 from experiments import evaluate as E
+from experiments.executor import Track, run_tasks
 from experiments.methods import MethodContext, MethodOutput, get_methods
+from geotrack.surfaces import SiteConstraint
 
-__all__ = ["MethodResult", "evaluate_sequence", "subsample"]
+__all__ = ["MethodResult", "evaluate_sequence", "run_method", "subsample", "reweighted"]
 
 
 @dataclass(frozen=True)
@@ -36,28 +36,9 @@ class MethodResult:
     surfaces: pd.DataFrame
 
 
-@dataclass(frozen=True)
-class _Job:
-    """What a worker process needs: no Sequence object (it may not pickle cheaply)."""
-
-    frames_path: str
-    camera: dict
-    body_xml: str
-    tracked_joints: tuple
-    q0: np.ndarray
-    constraints: tuple
-    method: str
-    weight_scale: float = 1.0
-    options_overrides: dict = field(default_factory=dict)
-    position: int = 0
-    progress: bool = True
-
-
 def subsample(seq, stride: int):
     """A view of ``seq`` with every ``stride``-th frame (speed ablation): frames, qpos,
     depth and segmentation strided, fps divided by ``stride``."""
-    import dataclasses
-
     if stride == 1:
         return seq
     changes = {"frames": seq.frames[::stride], "qpos": seq.qpos[::stride], "fps": seq.fps / stride}
@@ -100,45 +81,56 @@ def _run_one(ctx_args: dict, method, total: int, position: int, progress: bool) 
         bar.close()
 
 
-def _worker(job: _Job) -> MethodOutput:
-    frames = np.load(job.frames_path, mmap_mode="r")
-    model = geotrack.BodyModel.from_xml(job.body_xml, tracked_joints=job.tracked_joints)
-    (method,) = get_methods([job.method])
-    ctx_args = dict(
-        frames=np.asarray(frames),
-        camera=geotrack.Camera.from_dict(job.camera),
-        model=model,
-        q0=job.q0,
-        constraints=job.constraints,
-        weight_scale=job.weight_scale,
-        options_overrides=job.options_overrides,
+def reweighted(seq, weight: float):
+    """``seq`` with every constraint weight set to ``weight`` (weight ablation)."""
+    return dataclasses.replace(
+        seq,
+        constraints=tuple(SiteConstraint(c.site, c.surface, weight) for c in seq.constraints),
     )
-    return _run_one(ctx_args, method, len(frames), job.position, job.progress)
 
 
-def _run_parallel(seq, methods, jobs: int, progress: bool, weight_scale, overrides):
-    with tempfile.TemporaryDirectory(prefix="geotrack-frames-") as tmp:
-        path = str(Path(tmp) / "frames.npy")
-        np.save(path, np.asarray(seq.frames))
-        base = dict(
-            frames_path=path,
-            camera=seq.camera.to_dict(),
-            body_xml=seq.body_xml,
-            tracked_joints=tuple(seq.tracked_joints),
-            q0=np.asarray(seq.qpos[0]),
-            constraints=tuple(seq.constraints),
-            weight_scale=weight_scale,
-            options_overrides=dict(overrides),
-            progress=progress,
-        )
-        pickle.dumps(base["constraints"])  # fail here, clearly, if a locus cannot travel
-        ctx = multiprocessing.get_context("spawn")  # no fork of an OpenGL context
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futures = {
-                m.name: pool.submit(_worker, _Job(method=m.name, position=i, **base))
-                for i, m in enumerate(methods)
-            }
-            return {name: f.result() for name, f in futures.items()}
+def _context_args(seq, model, weight_scale: float, overrides: dict) -> dict:
+    return dict(
+        frames=np.asarray(seq.frames),
+        camera=seq.camera,
+        model=model,
+        q0=np.asarray(seq.qpos[0], dtype=float),
+        constraints=tuple(seq.constraints),
+        weight_scale=weight_scale,
+        options_overrides=dict(overrides),
+    )
+
+
+def _score(method, out: MethodOutput, truth, model, lost_mm: float) -> MethodResult:
+    table = E.frame_table(method.name, out, truth, model)
+    return MethodResult(
+        name=method.name,
+        description=method.description,
+        output=out,
+        frames=table,
+        summary=E.summary_row(method.name, method.description, table, truth, out, lost_mm=lost_mm),
+        surfaces=E.surface_table(method.name, out, truth),
+    )
+
+
+def run_method(
+    seq,
+    method: str,
+    *,
+    progress: bool = True,
+    lost_mm: float = E.LOST_MPJPE_MM,
+    weight_scale: float = 1.0,
+    options_overrides=None,
+    model=None,
+    truth=None,
+    position: int = 0,
+) -> MethodResult:
+    """Run one registered method on ``seq`` in this process and score it."""
+    (m,) = get_methods([method])
+    model = model or geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    ctx_args = _context_args(seq, model, weight_scale, dict(options_overrides or {}))
+    out = _run_one(ctx_args, m, len(seq.frames), position, progress)
+    return _score(m, out, E.truth_of(seq, model) if truth is None else truth, model, lost_mm)
 
 
 def evaluate_sequence(
@@ -146,6 +138,7 @@ def evaluate_sequence(
     *,
     methods=None,
     jobs: int = 1,
+    scheduler: str | None = None,
     progress: bool = True,
     lost_mm: float = E.LOST_MPJPE_MM,
     weight_scale: float = 1.0,
@@ -158,7 +151,10 @@ def evaluate_sequence(
     ----------
     seq : sim_scenes.Sequence
     jobs : int
-        Worker processes (1 runs in this process; >1 needs picklable constraints).
+        1 runs in this process; N > 1 on a LocalCluster of N worker processes
+        (:func:`experiments.executor.run_tasks`; constraints must pickle).
+    scheduler : str, optional
+        Address of a running Dask scheduler to run the methods on instead.
     weight_scale : float
         Multiplies every constraint weight (weight ablation).
     options_overrides : dict, optional
@@ -169,32 +165,35 @@ def evaluate_sequence(
     dict of method name to MethodResult, in the order of ``methods``.
     """
     chosen = get_methods(methods)
-    model = model or geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
     overrides = dict(options_overrides or {})
-    if jobs > 1 and len(chosen) > 1:
-        outputs = _run_parallel(seq, chosen, jobs, progress, weight_scale, overrides)
-    else:
-        ctx_args = dict(
-            frames=np.asarray(seq.frames),
-            camera=seq.camera,
-            model=model,
-            q0=np.asarray(seq.qpos[0], dtype=float),
-            constraints=tuple(seq.constraints),
+    if (jobs > 1 or scheduler is not None) and len(chosen) > 1:
+        tasks = [
+            Track(
+                None,
+                m.name,
+                weight_scale=weight_scale,
+                options_overrides=overrides,
+                lost_mm=lost_mm,
+            )
+            for m in chosen
+        ]
+        done = run_tasks(
+            tasks, workers=jobs, scheduler=scheduler, seq=seq, progress=progress, desc="methods"
+        )
+        return {r.name: r for r in done}
+    model = model or geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    truth = E.truth_of(seq, model)
+    return {
+        m.name: run_method(
+            seq,
+            m.name,
+            progress=progress,
+            lost_mm=lost_mm,
             weight_scale=weight_scale,
             options_overrides=overrides,
+            model=model,
+            truth=truth,
+            position=i,
         )
-        outputs = {m.name: _run_one(ctx_args, m, len(seq.frames), 0, progress) for m in chosen}
-    truth = E.truth_of(seq, model)
-    results = {}
-    for m in chosen:
-        out = outputs[m.name]
-        table = E.frame_table(m.name, out, truth, model)
-        results[m.name] = MethodResult(
-            name=m.name,
-            description=m.description,
-            output=out,
-            frames=table,
-            summary=E.summary_row(m.name, m.description, table, truth, out, lost_mm=lost_mm),
-            surfaces=E.surface_table(m.name, out, truth),
-        )
-    return results
+        for i, m in enumerate(chosen)
+    }

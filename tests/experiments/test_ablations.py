@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 import geotrack
-from experiments import ablations
+from experiments import ablations, executor
 
 
 def test_aggregate_reports_median_and_min_max_over_seeds():
@@ -27,8 +27,10 @@ def test_aggregate_reports_median_and_min_max_over_seeds():
 
 
 def test_noise_free_settings_run_one_seed_noisy_ones_several():
-    assert ablations._seeds(4, 3, 0.0) == [4]
-    assert ablations._seeds(4, 3, 2.0) == [4, 5, 6]
+    assert ablations._seeds(4, None, 0.0) == [4]
+    assert ablations._seeds(4, None, 2.0) == [4, 5, 6]
+    assert ablations._seeds(4, [7, 9], 2.0) == [7, 9]
+    assert ablations._seeds(4, [7, 9], 0.0) == [7]
 
 
 def test_weight_sweep_spans_1e_minus_2_to_1e4_in_log_steps():
@@ -57,8 +59,10 @@ def test_component_switch_with_a_missing_field_is_a_clear_error():
 
 @pytest.mark.parametrize("kind", ["weights", "noise", "shading"])
 def test_ablation_writes_csv_and_figure(kind, sequence, oracles, tmp_path, monkeypatch):
-    monkeypatch.setattr(ablations, "_render", lambda scene, seed, **kw: sequence)
-    path = ablations.run_ablation(kind, "synthetic", out=tmp_path, methods=oracles, progress=False)
+    monkeypatch.setattr(executor, "_load", lambda render: sequence)
+    path = ablations.run_ablation(
+        kind, "synthetic", out=tmp_path, methods=oracles, progress=False, resume=False
+    )
     agg = pd.read_csv(path)
     param = {"weights": "weight", "noise": "noise_sigma", "shading": "shading"}[kind]
     n_values = {
@@ -114,11 +118,16 @@ def test_rounds_ablation_tables_and_plots_the_surface_per_round(sequence, tmp_pa
             sequence.qpos.copy(), np.zeros(n), ("",) * n, np.zeros(n, int), rounds
         )
 
-    monkeypatch.setattr(ablations, "_render", lambda scene, seed, **kw: sequence)
+    monkeypatch.setattr(executor, "_load", lambda render: sequence)
     registry.register(registry.Method("oracle-rounds", "test only", estimating))
     try:
         path = ablations.run_ablation(
-            "rounds", "synthetic", out=tmp_path, methods=["oracle-rounds"], progress=False
+            "rounds",
+            "synthetic",
+            out=tmp_path,
+            methods=["oracle-rounds"],
+            progress=False,
+            resume=False,
         )
     finally:
         del registry.METHODS["oracle-rounds"]

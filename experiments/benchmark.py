@@ -1,0 +1,256 @@
+"""The benchmark: scenes × seeds × methods, medians over seeds with confidence intervals.
+
+``python -m experiments.run benchmark [--scenes ski,door] [--seeds 100-109] [--methods ...]
+[--frames N] [--workers N | --scheduler tcp://HOST:PORT] --out DIR`` writes to ``DIR``:
+
+- ``leaderboard.csv``: one row per (scene, method, metric) with ``median``, ``ci_low``,
+  ``ci_high``, ``n`` (seeds with a finite value) and ``interval`` (how the interval was
+  made, see :func:`median_interval`), for every numeric column of the summary rows;
+- ``leaderboard.md``: the :data:`HEADLINE` metrics per scene as markdown tables;
+- ``runs.csv``: one summary row per (scene, seed, method);
+- ``run.json``: settings, seeds, worker count, wall time, commit, versions.
+
+The protocol (dev seeds 0–9 for tuning, test seeds 100–109 for reporting) is written in
+``docs/protocol.md``.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from experiments.executor import Render, Track, default_store, run_tasks
+from experiments.io import staged_dir, write_csv, write_json, write_text
+
+__all__ = [
+    "DEV_SEEDS",
+    "TEST_SEEDS",
+    "HEADLINE",
+    "median_interval",
+    "leaderboard",
+    "leaderboard_markdown",
+    "run_benchmark",
+]
+
+DEV_SEEDS = tuple(range(10))  # tuning allowed
+TEST_SEEDS = tuple(range(100, 110))  # never used to choose anything
+#: The leaderboard's headline metrics (leaderboard.md); a missing one is noted, not fatal.
+HEADLINE = (
+    "mpjpe_mm",
+    "mpjpe_root_rel_mm",
+    "pa_mpjpe_mm",
+    "accel_err_mm_per_frame2",
+    "site_err_mm",
+    "joint_rmse_deg",
+)
+#: Numeric summary columns that are settings or bookkeeping, not metrics.
+NOT_METRICS = ("seed", "n_frames", "lost_threshold_mm", "lost_frame")
+#: Bootstrap of the median: 95 % percentile interval, fixed resampling seed, and below
+#: this many seeds the min–max range instead.
+CONFIDENCE = 0.95
+BOOTSTRAP_RESAMPLES = 9999
+BOOTSTRAP_SEED = 0
+MIN_BOOTSTRAP_N = 5
+
+
+def median_interval(values) -> dict:
+    """Median of the finite ``values`` with an interval.
+
+    Returns
+    -------
+    dict
+        ``median``, ``ci_low``, ``ci_high``, ``n`` and ``interval``: ``"bootstrap95"``
+        (scipy.stats.bootstrap percentile interval of the median, resampling seed
+        :data:`BOOTSTRAP_SEED`, deterministic) when ``n >= MIN_BOOTSTRAP_N``, else
+        ``"min-max"``; ``"none"`` when there is no finite value.
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if n == 0:
+        return {"median": np.nan, "ci_low": np.nan, "ci_high": np.nan, "n": 0, "interval": "none"}
+    med = float(np.median(v))
+    if n < MIN_BOOTSTRAP_N:
+        return {"median": med, "ci_low": v.min(), "ci_high": v.max(), "n": n, "interval": "min-max"}
+    if np.all(v == v[0]):  # every resample has the same median
+        return {"median": med, "ci_low": med, "ci_high": med, "n": n, "interval": "bootstrap95"}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        res = stats.bootstrap(
+            (v,),
+            np.median,
+            confidence_level=CONFIDENCE,
+            n_resamples=BOOTSTRAP_RESAMPLES,
+            method="percentile",
+            vectorized=True,
+            rng=np.random.default_rng(BOOTSTRAP_SEED),
+        )
+    ci = res.confidence_interval
+    return {
+        "median": med,
+        "ci_low": float(ci.low),
+        "ci_high": float(ci.high),
+        "n": n,
+        "interval": "bootstrap95",
+    }
+
+
+def metric_columns(runs: pd.DataFrame) -> list[str]:
+    """Every numeric summary column that is a metric (new ones appear automatically)."""
+    return [
+        c
+        for c in runs.columns
+        if c not in NOT_METRICS
+        and pd.api.types.is_numeric_dtype(runs[c])
+        and not pd.api.types.is_bool_dtype(runs[c])
+    ]
+
+
+def leaderboard(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per (scene, method, metric): the median over seeds with its interval."""
+    rows = []
+    metrics = metric_columns(runs)
+    for (scene, method), g in runs.groupby(["scene", "method"], sort=False):
+        for metric in metrics:
+            rows.append({"scene": scene, "method": method, "metric": metric})
+            rows[-1].update(median_interval(g[metric]))
+    return pd.DataFrame(
+        rows, columns=["scene", "method", "metric", "median", "ci_low", "ci_high", "n", "interval"]
+    )
+
+
+def _fmt(v: float) -> str:
+    if not np.isfinite(v):
+        return "–"
+    return f"{v:.3g}" if abs(v) < 1000 else f"{v:.0f}"
+
+
+def headline(board: pd.DataFrame) -> tuple[list[str], list[str]]:
+    """(:data:`HEADLINE` metrics present in ``board``, those missing)."""
+    present = set(board["metric"])
+    return [m for m in HEADLINE if m in present], [m for m in HEADLINE if m not in present]
+
+
+def scene_markdown(board: pd.DataFrame, runs: pd.DataFrame, scene: str) -> str:
+    """The headline table of one scene: median [interval] per method, and lost runs."""
+    shown, _ = headline(board)
+    b = board[board["scene"] == scene]
+    lines = [
+        "| method | " + " | ".join(shown) + " | lost runs |",
+        "|---|" + "---|" * (len(shown) + 1),
+    ]
+    for method in dict.fromkeys(b["method"]):
+        cells = []
+        for metric in shown:
+            r = b[(b["method"] == method) & (b["metric"] == metric)].iloc[0]
+            cells.append(f"{_fmt(r['median'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]")
+        g = runs[(runs["scene"] == scene) & (runs["method"] == method)]
+        lost = int((g["lost_frame"] >= 0).sum()) if "lost_frame" in g else 0
+        lines.append(f"| {method} | " + " | ".join(cells) + f" | {lost}/{len(g)} |")
+    return "\n".join(lines) + "\n"
+
+
+def seed_set(seeds) -> str:
+    """'test', 'dev' or 'custom' for a list of seeds (docs/protocol.md)."""
+    s = set(seeds)
+    return "test" if s <= set(TEST_SEEDS) else "dev" if s <= set(DEV_SEEDS) else "custom"
+
+
+def leaderboard_markdown(board: pd.DataFrame, runs: pd.DataFrame, meta: dict) -> str:
+    shown, missing = headline(board)
+    kinds = sorted(set(board["interval"]) - {"none"})
+    lines = [
+        "# Leaderboard\n",
+        f"Seeds {meta['seeds']} ({seed_set(meta['seeds'])} seeds, docs/protocol.md), "
+        f"{meta['workers']} worker(s), wall time {meta['wall_time_s']:.0f} s. Each cell: "
+        "median over seeds [interval]; interval = "
+        + ", ".join(
+            {
+                "bootstrap95": "95 % bootstrap CI of the median",
+                "min-max": f"min–max (fewer than {MIN_BOOTSTRAP_N} seeds)",
+            }[k]
+            for k in kinds
+        )
+        + ". A run is lost when its MPJPE exceeds the lost threshold at some frame.\n",
+    ]
+    if missing:
+        lines.append(f"Not in this run's summary rows (skipped): {', '.join(missing)}.\n")
+    for scene in dict.fromkeys(board["scene"]):
+        lines += [f"## {scene}\n", scene_markdown(board, runs, scene)]
+    return "\n".join(lines)
+
+
+def tasks(scenes, seeds, methods, *, n_frames=None, width=None, height=None) -> list[Track]:
+    return [
+        Track(
+            Render(scene, seed, n_frames=n_frames, width=width, height=height),
+            method,
+            tags={"scene": scene, "seed": seed},
+        )
+        for scene in scenes
+        for seed in seeds
+        for method in methods
+    ]
+
+
+def run_benchmark(
+    scenes,
+    *,
+    out,
+    seeds=TEST_SEEDS,
+    methods,
+    n_frames=None,
+    width=None,
+    height=None,
+    workers=1,
+    scheduler=None,
+    progress=True,
+    resume=True,
+    metadata=None,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run the benchmark and write ``out``; returns (leaderboard, runs).
+
+    ``metadata(config, wall_s, methods)`` makes the run.json record (experiments.run).
+    """
+    t0 = time.perf_counter()
+    seeds = list(seeds)
+    results = run_tasks(
+        tasks(scenes, seeds, methods, n_frames=n_frames, width=width, height=height),
+        workers=workers,
+        scheduler=scheduler,
+        store=default_store() if resume else None,
+        progress=progress,
+        desc="benchmark",
+    )
+    runs = pd.DataFrame([r.summary for r in results])
+    board = leaderboard(runs)
+    wall = time.perf_counter() - t0
+    config = {
+        "scenes": list(scenes),
+        "seeds": seeds,
+        "seed_set": seed_set(seeds),
+        "methods": list(methods),
+        "n_frames": n_frames,
+        "width": width,
+        "height": height,
+        "workers": "scheduler" if scheduler else workers,
+        "scheduler": scheduler,
+    }
+    meta = {"seeds": seeds, "workers": config["workers"], "wall_time_s": wall}
+    with staged_dir(out) as tmp:
+        write_csv(tmp / "runs.csv", runs, float_format="%.6g")
+        write_csv(tmp / "leaderboard.csv", board, float_format="%.6g")
+        write_text(tmp / "leaderboard.md", leaderboard_markdown(board, runs, meta))
+        record = metadata(config, wall, methods) if metadata else {"config": config}
+        write_json(tmp / "run.json", record)
+    return board, runs
+
+
+def read(out) -> pd.DataFrame:
+    """``leaderboard.csv`` of a benchmark directory."""
+    return pd.read_csv(Path(out) / "leaderboard.csv")

@@ -1,0 +1,347 @@
+"""The robustness matrix (``python -m experiments.run ablate robustness ski|door|all``).
+
+Cells: resolution {320×240, 640×480, 1280×960} × shading {on, off} × speed {1×, 2×: frame
+stride 2 of the same render} × image noise {0, 5 grey levels}, 24 cells; seeds 0–4; the
+methods ``gradient`` and ``constrained``; each with the tracker variants of
+:data:`VARIANTS` side by side. Every (cell, seed, method, variant) is one task on
+:func:`experiments.executor.run_tasks` (finished ones are kept for a rerun).
+
+Outputs in the output directory (``results/ablations/`` by default):
+
+- ``robustness_<scene>.csv``: per (cell, variant, method) the median, min and max over
+  seeds of :data:`METRICS` and the number of lost runs (``lost_frame >= 0``);
+- ``robustness_<scene>_runs.csv``: one summary row per run;
+- ``robustness_<scene>.png``: heat maps, cells × variants, of the median errors;
+- ``robustness_<scene>_frames.csv.gz``: frame, status, site and MPJPE error of every frame
+  of every run (regenerated, not committed);
+- ``robustness_<scene>_detector.csv`` / ``.md``: the loss detector's confusion table from
+  those frames (also ``robustness_all_detector.*`` over every scene of the command).
+
+The loss detector: a frame is *bad* when its constrained-site error exceeds
+:data:`BAD_SITE_MM` or its MPJPE :data:`BAD_MPJPE_MM`, *good* when the site error is below
+:data:`GOOD_SITE_MM` and the MPJPE below :data:`GOOD_MPJPE_MM` (frames in between are
+neither); an alarm is a status other than ``OK``. Recall = alarms among bad frames
+(target :data:`RECALL_TARGET`), false-alarm rate = alarms among good frames (target
+:data:`FALSE_ALARM_TARGET`). Frame 0 (the given pose) is not scored. A frame without a
+finite pose counts as bad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+import geotrack
+from experiments.ablations import aggregate
+from experiments.executor import Render, Track, default_store, run_tasks
+from experiments.io import save_figure, staged_dir, write_csv, write_text
+from geotrack.errors import GeoTrackError
+
+__all__ = [
+    "RESOLUTIONS",
+    "SHADINGS",
+    "SPEEDS",
+    "NOISE_LEVELS",
+    "SEEDS",
+    "METHODS",
+    "VARIANTS",
+    "METRICS",
+    "Cell",
+    "cells",
+    "detector_table",
+    "run_robustness",
+]
+
+RESOLUTIONS = ((320, 240), (640, 480), (1280, 960))
+SHADINGS = (True, False)
+SPEEDS = (1, 2)  # frame strides of the same render
+NOISE_LEVELS = (0.0, 5.0)  # grey levels of 255
+SEEDS = (0, 1, 2, 3, 4)  # dev seeds (docs/protocol.md)
+METHODS = ("gradient", "constrained")
+#: Tracker variants side by side: name → TrackerOptions overrides (every field for a
+#: variant that must not follow the default).
+VARIANTS = {
+    "default": {},
+    "old-default": dataclasses.asdict(geotrack.TrackerOptions.legacy()),
+    "reference-off": dataclasses.asdict(
+        geotrack.TrackerOptions.legacy(reference=False, template_refresh=False)
+    ),
+}
+#: Summary columns aggregated per cell.
+METRICS = ("site_err_mm", "mpjpe_mm", "joint_rmse_deg")
+#: Columns of the per-frame table (besides the tags).
+FRAME_COLUMNS = ("frame", "status", "site_err_mm", "mpjpe_mm")
+
+#: Loss-detector frame classes (mm) and targets.
+BAD_SITE_MM = 20.0
+BAD_MPJPE_MM = 50.0
+GOOD_SITE_MM = 5.0
+GOOD_MPJPE_MM = 50.0
+RECALL_TARGET = 0.95
+FALSE_ALARM_TARGET = 0.05
+OK_STATUS = "OK"
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One cell of the matrix."""
+
+    width: int
+    height: int
+    shading: bool
+    stride: int
+    noise_sigma: float
+
+    @property
+    def name(self) -> str:
+        shade = "shaded" if self.shading else "albedo"
+        return f"{self.width}x{self.height}_{shade}_{self.stride}x_noise{self.noise_sigma:g}"
+
+    def tags(self) -> dict:
+        return {"cell": self.name, **dataclasses.asdict(self)}
+
+
+def cells(patterns=None) -> list[Cell]:
+    """The matrix's cells, optionally only those matching any of ``patterns`` (shell-style,
+    e.g. ``"640x480_*"`` or ``"*_albedo_2x_*"``)."""
+    every = [
+        Cell(w, h, shade, stride, noise)
+        for (w, h), shade, stride, noise in itertools.product(
+            RESOLUTIONS, SHADINGS, SPEEDS, NOISE_LEVELS
+        )
+    ]
+    if not patterns:
+        return every
+    chosen = [c for c in every if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
+    unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(c.name, p) for c in every)]
+    if unmatched:
+        raise GeoTrackError(
+            f"--cells {unmatched} match no cell; cells are named like {every[0].name!r} "
+            f"(WIDTHxHEIGHT_shaded|albedo_1x|2x_noise0|5), shell patterns allowed"
+        )
+    return chosen
+
+
+def tasks(scene: str, *, seeds, cell_list, methods, variants, n_frames=None) -> list[Track]:
+    """One task per (cell, seed, method, variant), grouped by render."""
+    out = []
+    for cell, seed in itertools.product(cell_list, seeds):
+        render = Render(
+            scene,
+            seed,
+            n_frames=n_frames,
+            width=cell.width,
+            height=cell.height,
+            noise_sigma=cell.noise_sigma,
+            shading=cell.shading,
+        )
+        for method, (variant, overrides) in itertools.product(methods, variants.items()):
+            tags = {"scene": scene, **cell.tags(), "seed": seed, "variant": variant}
+            out.append(
+                Track(render, method, stride=cell.stride, options_overrides=overrides, tags=tags)
+            )
+    return out
+
+
+def _classes(frames: pd.DataFrame):
+    site = frames["site_err_mm"].astype(float).fillna(np.inf)
+    mpjpe = frames["mpjpe_mm"].astype(float).fillna(np.inf)
+    bad = (site > BAD_SITE_MM) | (mpjpe > BAD_MPJPE_MM)
+    good = (site < GOOD_SITE_MM) & (mpjpe < GOOD_MPJPE_MM)
+    alarm = frames["status"].astype(str) != OK_STATUS
+    return bad, good, alarm
+
+
+def detector_table(frames: pd.DataFrame, by: str = "variant") -> pd.DataFrame:
+    """Confusion table of the loss detector per ``by`` value and over all frames."""
+    frames = frames[frames["frame"] > 0]
+    groups = [(v, g) for v, g in frames.groupby(by, sort=False)] + [("all", frames)]
+    rows = []
+    for value, g in groups:
+        bad, good, alarm = _classes(g)
+        n_bad, n_good = int(bad.sum()), int(good.sum())
+        hits, false = int((alarm & bad).sum()), int((alarm & good).sum())
+        recall = hits / n_bad if n_bad else np.nan
+        far = false / n_good if n_good else np.nan
+        rows.append(
+            {
+                by: value,
+                "frames": len(g),
+                "bad": n_bad,
+                "good": n_good,
+                "alarms_on_bad": hits,
+                "alarms_on_good": false,
+                "recall": recall,
+                "false_alarm_rate": far,
+                "recall_met": bool(recall >= RECALL_TARGET) if n_bad else None,
+                "false_alarm_met": bool(far <= FALSE_ALARM_TARGET) if n_good else None,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def detector_markdown(table: pd.DataFrame, by: str = "variant") -> str:
+    """The confusion table as markdown (the README includes it)."""
+
+    def pct(v):
+        return "–" if pd.isna(v) else f"{100 * v:.1f} %"
+
+    lines = [
+        f"| {by} | frames | bad | good | recall (target ≥ {100 * RECALL_TARGET:.0f} %) "
+        f"| false alarms (target ≤ {100 * FALSE_ALARM_TARGET:.0f} %) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for _, r in table.iterrows():
+        lines.append(
+            f"| {r[by]} | {r['frames']} | {r['bad']} | {r['good']} | "
+            f"{pct(r['recall'])} ({r['alarms_on_bad']}/{r['bad']}) | "
+            f"{pct(r['false_alarm_rate'])} ({r['alarms_on_good']}/{r['good']}) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
+    table = detector_table(frames)
+    write_csv(out / f"robustness_{name}_detector.csv", table, float_format="%.6g")
+    note = (
+        f"Bad frame: site error > {BAD_SITE_MM:g} mm or MPJPE > {BAD_MPJPE_MM:g} mm; good: "
+        f"site error < {GOOD_SITE_MM:g} mm and MPJPE < {GOOD_MPJPE_MM:g} mm; alarm: status "
+        f"!= {OK_STATUS}; frame 0 not scored.\n\n"
+    )
+    write_text(out / f"robustness_{name}_detector.md", note + detector_markdown(table))
+
+
+def heatmap(agg: pd.DataFrame, scene: str):
+    """Median site error and MPJPE per cell (rows) × variant (columns), one panel per
+    (metric, method); lost runs are written under the value."""
+    methods = list(dict.fromkeys(agg["method"]))
+    variants = list(dict.fromkeys(agg["variant"]))
+    names = list(dict.fromkeys(agg["cell"]))
+    metrics = [m for m in ("site_err_mm", "mpjpe_mm") if m in agg]
+    panels = list(itertools.product(metrics, methods))
+    fig, axes = plt.subplots(
+        1,
+        len(panels),
+        figsize=(2.2 + 1.1 * len(variants) * len(panels), 1.2 + 0.32 * len(names)),
+        squeeze=False,
+    )
+    for ax, (metric, method) in zip(axes[0], panels, strict=True):
+        g = agg[agg["method"] == method].set_index(["cell", "variant"])
+        value = np.full((len(names), len(variants)), np.nan)
+        lost = np.zeros_like(value)
+        for (i, c), (j, v) in itertools.product(enumerate(names), enumerate(variants)):
+            if (c, v) in g.index:
+                value[i, j] = g.loc[(c, v), metric]
+                lost[i, j] = g.loc[(c, v), "lost_runs"] if "lost_runs" in g else 0
+        shown = np.log10(np.clip(value, 1e-2, None))
+        ax.imshow(
+            shown,
+            cmap="viridis",
+            aspect="auto",
+            vmin=np.nanmin(shown) if np.isfinite(shown).any() else 0,
+        )
+        for i, j in itertools.product(range(len(names)), range(len(variants))):
+            if np.isfinite(value[i, j]):
+                text = f"{value[i, j]:.3g}" + (f"\n{int(lost[i, j])} lost" if lost[i, j] else "")
+                ax.text(j, i, text, ha="center", va="center", fontsize=6, color="w")
+        ax.set_xticks(range(len(variants)), variants, rotation=30, fontsize=7)
+        ax.set_yticks(range(len(names)), names if ax is axes[0][0] else [""] * len(names))
+        ax.tick_params(axis="y", labelsize=6)
+        ax.set_title(f"{method}: {metric} (median)", fontsize=8)
+    fig.suptitle(
+        f"{scene}: robustness matrix, median over seeds (colour: log10), lost runs noted",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def run_robustness(
+    scenes,
+    *,
+    out,
+    seeds=None,
+    cells_patterns=None,
+    methods=None,
+    variants=None,
+    n_frames=None,
+    progress=True,
+    workers=1,
+    scheduler=None,
+    resume=True,
+) -> list[Path]:
+    """Run the matrix on ``scenes``; returns the aggregated CSV of each scene.
+
+    Parameters
+    ----------
+    seeds : sequence of int, optional
+        Default :data:`SEEDS`.
+    cells_patterns : sequence of str, optional
+        Shell patterns of the cells to run (default all, see :func:`cells`).
+    methods : sequence of str, optional
+        Default :data:`METHODS`.
+    variants : dict, optional
+        Default :data:`VARIANTS`.
+    n_frames : int, optional
+        Clip length (default the scene's); for quick checks.
+    """
+    cell_list = cells(cells_patterns)
+    seeds = list(SEEDS if seeds is None else seeds)
+    methods = list(methods or METHODS)
+    variants = dict(VARIANTS if variants is None else variants)
+    all_tasks = []
+    for scene in scenes:
+        all_tasks += tasks(
+            scene,
+            seeds=seeds,
+            cell_list=cell_list,
+            methods=methods,
+            variants=variants,
+            n_frames=n_frames,
+        )
+    results = run_tasks(
+        all_tasks,
+        workers=workers,
+        scheduler=scheduler,
+        store=default_store() if resume else None,
+        progress=progress,
+        desc="robustness",
+    )
+    keys = ["cell", "width", "height", "shading", "stride", "noise_sigma", "variant", "method"]
+    tag_cols = ["scene", *keys[:-1], "seed"]
+    paths = []
+    every_frame = []
+    with staged_dir(out) as tmp:
+        for scene in scenes:
+            mine = [r for r in results if r.summary["scene"] == scene]
+            runs = pd.DataFrame([r.summary for r in mine])
+            write_csv(tmp / f"robustness_{scene}_runs.csv", runs, float_format="%.6g")
+            agg = aggregate(runs, keys, METRICS)
+            agg.insert(0, "scene", scene)
+            write_csv(tmp / f"robustness_{scene}.csv", agg, float_format="%.6g")
+            cols = [*tag_cols, "method", *FRAME_COLUMNS]
+            frames = pd.concat(
+                [r.frames[[c for c in cols if c in r.frames]] for r in mine], ignore_index=True
+            )
+            write_csv(
+                tmp / f"robustness_{scene}_frames.csv.gz",
+                frames,
+                float_format="%.6g",
+                compression={"method": "gzip", "mtime": 0},
+            )
+            _write_detector(tmp, scene, frames)
+            every_frame.append(frames)
+            fig = heatmap(agg, scene)
+            save_figure(fig, tmp / f"robustness_{scene}.png")
+            plt.close(fig)
+            paths.append(Path(out) / f"robustness_{scene}.csv")
+        if len(scenes) > 1:
+            _write_detector(tmp, "all", pd.concat(every_frame, ignore_index=True))
+    return paths
