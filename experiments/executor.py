@@ -29,9 +29,12 @@ import contextlib
 import dataclasses
 import functools
 import hashlib
+import io
 import json
 import logging
 import pickle
+import signal
+import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -178,8 +181,12 @@ def _run(task: Track, seq=None, progress: bool = False):
 
 
 def _ensure_rendered(render: Render) -> str:
-    """Dask task: render into the cache (or find it there); keeps it in this worker."""
-    seq = render.load()
+    """Dask task: render into the cache (or find it there); keeps it in this worker.
+
+    The renderer's progress bar is not shown: bars of several workers would interleave
+    with the bar over finished tasks."""
+    with contextlib.redirect_stderr(io.StringIO()):
+        seq = render.load()
     return f"{render.scene} seed {render.seed}: {seq.frames.shape}"
 
 
@@ -246,18 +253,32 @@ def client(workers: int = 1, scheduler: str | None = None) -> Iterator:
         with c:
             yield c
         return
-    with (
-        LocalCluster(
+    with _workers_ignore_sigint():
+        cluster = LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
             dashboard_address=None,
-            silence_logs=logging.ERROR,
-        ) as cluster,
-        Client(cluster) as c,
-    ):
+            silence_logs=logging.CRITICAL,  # task errors reach us through the futures
+        )
+    with cluster, Client(cluster) as c:
         yield c
+
+
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Start worker processes with SIGINT ignored (inherited through spawn): Ctrl-C in a
+    terminal reaches the whole process group, and only this process should handle it —
+    by cancelling the tasks and closing the cluster — not every worker with a traceback."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _bar(total: int, desc: str, progress: bool):
