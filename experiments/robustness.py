@@ -218,20 +218,30 @@ def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
     write_text(out / f"robustness_{name}_detector.md", note + detector_markdown(table))
 
 
+#: Colour range of the heat maps (mm, log scale), the same in every panel and figure.
+HEATMAP_RANGE_MM = (0.1, 300.0)
+
+
 def heatmap(agg: pd.DataFrame, scene: str):
     """Median site error and MPJPE per cell (rows) × variant (columns), one panel per
-    (metric, method); lost runs are written under the value."""
+    (metric, method), one log colour scale (:data:`HEATMAP_RANGE_MM`); lost runs are
+    written under the value."""
+    from matplotlib.colors import LogNorm
+
     methods = list(dict.fromkeys(agg["method"]))
     variants = list(dict.fromkeys(agg["variant"]))
     names = list(dict.fromkeys(agg["cell"]))
     metrics = [m for m in ("site_err_mm", "mpjpe_mm") if m in agg]
     panels = list(itertools.product(metrics, methods))
+    norm = LogNorm(*HEATMAP_RANGE_MM, clip=True)
     fig, axes = plt.subplots(
         1,
         len(panels),
-        figsize=(2.2 + 1.1 * len(variants) * len(panels), 1.2 + 0.32 * len(names)),
+        figsize=(2.6 + 1.2 * len(variants) * len(panels), 1.6 + 0.34 * len(names)),
         squeeze=False,
+        layout="constrained",
     )
+    image = None
     for ax, (metric, method) in zip(axes[0], panels, strict=True):
         g = agg[agg["method"] == method].set_index(["cell", "variant"])
         value = np.full((len(names), len(variants)), np.nan)
@@ -240,26 +250,22 @@ def heatmap(agg: pd.DataFrame, scene: str):
             if (c, v) in g.index:
                 value[i, j] = g.loc[(c, v), metric]
                 lost[i, j] = g.loc[(c, v), "lost_runs"] if "lost_runs" in g else 0
-        shown = np.log10(np.clip(value, 1e-2, None))
-        ax.imshow(
-            shown,
-            cmap="viridis",
-            aspect="auto",
-            vmin=np.nanmin(shown) if np.isfinite(shown).any() else 0,
+        image = ax.imshow(
+            np.clip(value, *HEATMAP_RANGE_MM), cmap="viridis", norm=norm, aspect="auto"
         )
         for i, j in itertools.product(range(len(names)), range(len(variants))):
             if np.isfinite(value[i, j]):
                 text = f"{value[i, j]:.3g}" + (f"\n{int(lost[i, j])} lost" if lost[i, j] else "")
-                ax.text(j, i, text, ha="center", va="center", fontsize=6, color="w")
+                dark = norm(np.clip(value[i, j], *HEATMAP_RANGE_MM)) < 0.6
+                ax.text(
+                    j, i, text, ha="center", va="center", fontsize=6, color="w" if dark else "k"
+                )
         ax.set_xticks(range(len(variants)), variants, rotation=30, fontsize=7)
         ax.set_yticks(range(len(names)), names if ax is axes[0][0] else [""] * len(names))
         ax.tick_params(axis="y", labelsize=6)
-        ax.set_title(f"{method}: {metric} (median)", fontsize=8)
-    fig.suptitle(
-        f"{scene}: robustness matrix, median over seeds (colour: log10), lost runs noted",
-        fontsize=9,
-    )
-    fig.tight_layout()
+        ax.set_title(f"{method}: {metric}", fontsize=8)
+    fig.colorbar(image, ax=list(axes[0]), fraction=0.02, pad=0.01, label="median (mm)")
+    fig.suptitle(f"{scene}: robustness matrix, median over seeds, lost runs noted", fontsize=9)
     return fig
 
 

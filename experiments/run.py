@@ -391,7 +391,9 @@ def _targets(args) -> tuple[str | None, list[str]]:
             raise UsageError(
                 f"benchmark takes no scene (use --scenes a,b); got {' '.join(words)!r}"
             )
-        return "benchmark", _names(args.scenes, names, "--scenes") if args.scenes else names
+        return "benchmark", _names(
+            args.scenes, names, "--scenes", "scene"
+        ) if args.scenes else names
     kind = None
     if words[0] == "ablate":
         if len(words) != 3:
@@ -410,12 +412,12 @@ def _targets(args) -> tuple[str | None, list[str]]:
     return kind, names if scene == "all" else [scene]
 
 
-def _names(text: str, valid, option: str) -> list[str]:
+def _names(text: str, valid, option: str, what: str) -> list[str]:
     chosen = [w.strip() for w in text.split(",") if w.strip()]
     unknown = [w for w in chosen if w not in valid]
     if not chosen or unknown:
         raise UsageError(
-            f"unknown name(s) {unknown or text!r} in {option}; valid: {', '.join(valid)}"
+            f"unknown {what}(s) {unknown or text!r} in {option}; valid: {', '.join(valid)}"
         )
     return chosen
 
@@ -453,7 +455,7 @@ def _check(args) -> list[str] | None:
         raise UsageError("--scenes is for 'benchmark' only; give the scene as SCENE")
     if args.methods is None:
         return None
-    return _names(args.methods, list(METHODS), "--methods")
+    return _names(args.methods, list(METHODS), "--methods", "method")
 
 
 def _results(args, name: str) -> Path:

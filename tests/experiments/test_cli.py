@@ -27,6 +27,16 @@ ROOT = Path(__file__).resolve().parents[2]
         (["ablate", "weights"], "ablate needs KIND and SCENE"),
         (["ablate", "colour", "ski"], "unknown ablation 'colour'; valid: weights, noise"),
         (["ablate", "weights", "moon"], "unknown scene 'moon'"),
+        (["benchmark", "ski"], "benchmark takes no scene (use --scenes a,b)"),
+        (["benchmark", "--scenes", "ski,moon"], "unknown scene(s) ['moon'] in --scenes"),
+        (["benchmark", "--seeds", "109-100"], "LOW <= HIGH"),
+        (["benchmark", "--seeds", "a,b"], "expected seeds like 100-109 or 100,101"),
+        (["ski", "--scenes", "ski"], "--scenes is for 'benchmark' only"),
+        (["benchmark", "--workers", "2", "--scheduler", "tcp://h:1"], "not both"),
+        (["benchmark", "--scheduler", "localhost"], "--scheduler needs an address like tcp://"),
+        (["ski", "--cells", "640x480_*"], "--cells is for 'ablate robustness' only"),
+        (["ablate", "robustness", "door", "--noise", "5"], "drop --noise"),
+        (["ablate", "robustness", "door", "--cells", "99x1_*"], "match no cell"),
     ],
 )
 def test_bad_arguments_exit_1_with_one_line(argv, message, capsys):
@@ -82,13 +92,74 @@ def test_parser_accepts_the_documented_options():
             "/tmp/x",
             "--jobs",
             "2",
+            "--seeds",
+            "0-2,7",
         ]
     )
     assert args.target == ["ablate", "weights", "ski"]
     assert (args.frames, args.seed, args.width, args.height) == (40, 2, 320, 240)
-    assert args.noise == 2.5 and args.no_shading and args.jobs == 2
+    assert args.noise == 2.5 and args.no_shading and args.workers == 2  # --jobs = --workers
+    assert args.seeds == [0, 1, 2, 7]
     assert run._targets(args) == ("weights", ["ski"])
     assert run._check(args) == ["gradient"]
+
+
+def test_benchmark_defaults_to_every_scene_and_takes_a_scene_list():
+    args = run.parser().parse_args(["benchmark", "--seeds", "100,101", "--workers", "2"])
+    assert run._targets(args) == ("benchmark", ["door", "ski"])
+    assert args.seeds == [100, 101] and args.workers == 2
+    args = run.parser().parse_args(["benchmark", "--scenes", "ski", "--scheduler", "tcp://a:1"])
+    assert run._targets(args) == ("benchmark", ["ski"])
+    assert run._check(args) is None
+
+
+def test_default_output_is_under_the_current_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = run.parser().parse_args(["ski"])
+    assert run._results(args, "ski") == tmp_path / "results" / "ski"
+    args = run.parser().parse_args(["ski", "--out", "elsewhere"])
+    assert run._results(args, "ski") == Path("elsewhere")
+
+
+def test_interrupt_is_one_line_exit_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    from experiments import methods as registry
+
+    def interrupted(ctx):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run, "render_scene", lambda scene, **kw: _tiny_sequence())
+    registry.register(registry.Method("oracle-interrupt", "test only", interrupted))
+    try:
+        code = run.main(["door", "--methods", "oracle-interrupt", "--out", str(tmp_path / "out")])
+    finally:
+        del registry.METHODS["oracle-interrupt"]
+    assert code == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("experiments.run: interrupted;") and "Traceback" not in err[-1]
+    assert not (tmp_path / "out").exists()
+
+
+def _tiny_sequence():
+    import numpy as np
+
+    from tests.experiments.conftest import T, _camera
+    from sim_scenes import Sequence
+    from sim_scenes.body import body_xml
+
+    import mujoco
+
+    xml = body_xml()
+    model = mujoco.MjModel.from_xml_string(xml)
+    return Sequence(
+        frames=np.zeros((T, 48, 64, 3), np.uint8),
+        qpos=np.tile(model.qpos0, (T, 1)),
+        joint_names=[model.joint(i).name for i in range(model.njnt)],
+        fps=30.0,
+        camera=_camera(),
+        body_xml=xml,
+        scene_xml=xml,
+        config={"scene": "door", "n_frames": T, "seed": 0},
+    )
 
 
 @pytest.mark.slow
