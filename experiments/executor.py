@@ -231,8 +231,9 @@ def default_store() -> Store:
 
 
 @contextlib.contextmanager
-def client(workers: int = 1, scheduler: str | None = None) -> Iterator:
-    """A ``distributed.Client``: on ``scheduler``, or on a new loopback LocalCluster."""
+def client(workers: int = 1, scheduler: str | None = None, timeout_s: float = 20.0) -> Iterator:
+    """A ``distributed.Client``: on ``scheduler`` (connecting for at most ``timeout_s``), or
+    on a new loopback LocalCluster of ``workers`` processes."""
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
@@ -244,7 +245,7 @@ def client(workers: int = 1, scheduler: str | None = None) -> Iterator:
         logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler is not None:
         try:
-            c = Client(scheduler, timeout="20s")
+            c = Client(scheduler, timeout=f"{timeout_s}s")
         except (OSError, TimeoutError) as exc:
             raise GeoTrackError(
                 f"cannot connect to the Dask scheduler at {scheduler!r} ({exc}); start one "

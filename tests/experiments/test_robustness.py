@@ -1,0 +1,136 @@
+"""The robustness matrix: cells, tracker variants, per-cell tables, the loss detector."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import geotrack
+from experiments import executor, robustness
+from geotrack.errors import GeoTrackError
+
+
+def test_the_matrix_has_24_cells_with_the_specified_settings():
+    cells = robustness.cells()
+    assert len(cells) == 24 and len({c.name for c in cells}) == 24
+    assert {(c.width, c.height) for c in cells} == {(320, 240), (640, 480), (1280, 960)}
+    assert {c.shading for c in cells} == {True, False}
+    assert {c.stride for c in cells} == {1, 2}
+    assert {c.noise_sigma for c in cells} == {0.0, 5.0}
+    assert robustness.SEEDS == (0, 1, 2, 3, 4)
+    assert robustness.METHODS == ("gradient", "constrained")
+
+
+def test_cells_are_chosen_by_shell_patterns():
+    chosen = robustness.cells(["640x480_*"])
+    assert len(chosen) == 8 and all(c.width == 640 for c in chosen)
+    assert [c.name for c in robustness.cells(["320x240_albedo_2x_noise5"])] == [
+        "320x240_albedo_2x_noise5"
+    ]
+    with pytest.raises(GeoTrackError, match="match no cell"):
+        robustness.cells(["640x480_*", "800x600_*"])
+
+
+def test_variants_are_the_default_the_legacy_default_and_legacy_without_reference():
+    v = robustness.VARIANTS
+    assert list(v) == ["default", "old-default", "reference-off"]
+    assert v["default"] == {}
+    base = geotrack.TrackerOptions()
+    old = dataclasses.replace(base, **v["old-default"])
+    assert old == geotrack.TrackerOptions.legacy()
+    off = dataclasses.replace(base, **v["reference-off"])
+    assert not off.reference and not off.template_refresh
+
+
+def test_one_task_per_cell_seed_method_variant_sharing_the_render_across_speeds():
+    cells = robustness.cells(["640x480_shaded_*_noise0"])  # strides 1 and 2
+    tasks = robustness.tasks(
+        "door",
+        seeds=[0, 1],
+        cell_list=cells,
+        methods=robustness.METHODS,
+        variants=robustness.VARIANTS,
+    )
+    assert len(tasks) == 2 * 2 * 2 * 3
+    assert len({t.render for t in tasks}) == 2  # one render per seed for both speeds
+    assert {t.stride for t in tasks} == {1, 2}
+    assert {t.tags["variant"] for t in tasks} == set(robustness.VARIANTS)
+
+
+def _frames(site, mpjpe, status, variant="default"):
+    n = len(site)
+    return pd.DataFrame(
+        {
+            "variant": variant,
+            "frame": np.arange(1, n + 1),
+            "status": status,
+            "site_err_mm": site,
+            "mpjpe_mm": mpjpe,
+        }
+    )
+
+
+def test_detector_counts_alarms_on_bad_and_on_good_frames():
+    # bad: site > 20 or MPJPE > 50 or no pose; good: site < 5 and MPJPE < 50
+    frames = pd.concat(
+        [
+            _frames(
+                site=[30.0, 30.0, 1.0, np.nan, 1.0, 2.0, 3.0, 10.0],
+                mpjpe=[1.0, 1.0, 60.0, np.nan, 1.0, 1.0, 1.0, 1.0],
+                status=["LOST", "OK", "DEGRADED", "LOST", "OK", "OK", "DEGRADED", "LOST"],
+            ),
+            _frames([1.0, 1.0], [1.0, 1.0], ["OK", "OK"], variant="other"),
+        ]
+    )
+    table = robustness.detector_table(frames).set_index("variant")
+    d = table.loc["default"]
+    assert (d["bad"], d["good"], d["alarms_on_bad"], d["alarms_on_good"]) == (4, 3, 3, 1)
+    assert d["recall"] == pytest.approx(0.75) and d["false_alarm_rate"] == pytest.approx(1 / 3)
+    assert not d["recall_met"] and not d["false_alarm_met"]
+    assert table.loc["other", "false_alarm_rate"] == 0.0 and table.loc["other", "bad"] == 0
+    assert table.loc["all", "good"] == 5 and table.loc["all", "frames"] == 10
+    md = robustness.detector_markdown(table.reset_index())
+    assert "| default | 8 | 4 | 3 | 75.0 % (3/4) | 33.3 % (1/3) |" in md
+
+
+def test_frame_zero_is_not_scored():
+    frames = _frames([30.0, 1.0], [1.0, 1.0], ["OK", "OK"])
+    frames["frame"] = [0, 1]
+    assert robustness.detector_table(frames).iloc[0]["bad"] == 0
+
+
+def test_matrix_subset_writes_tables_heatmap_frames_and_detector(
+    sequence, oracles, tmp_path, monkeypatch
+):
+    monkeypatch.setattr(executor, "_load", lambda render: sequence)
+    variants = {"a": {}, "b": {"robust": False}}
+    paths = robustness.run_robustness(
+        ["synthetic"],
+        out=tmp_path,
+        seeds=[0, 1],
+        cells_patterns=["320x240_shaded_1x_*"],  # the oracles ignore the stride
+        methods=oracles,
+        variants=variants,
+        progress=False,
+        resume=False,
+    )
+    agg = pd.read_csv(paths[0])
+    assert len(agg) == 2 * len(variants) * len(oracles)  # 2 cells (noise levels)
+    for m in robustness.METRICS:
+        assert {m, f"{m}_min", f"{m}_max"} <= set(agg)
+    assert set(agg["n_seeds"]) == {2} and set(agg["lost_runs"]) == {0}
+    shifted = agg[agg["method"] == "oracle-shift"]
+    np.testing.assert_allclose(shifted["mpjpe_mm"], 10.0)
+    runs = pd.read_csv(tmp_path / "robustness_synthetic_runs.csv")
+    assert len(runs) == 2 * 2 * len(variants) * len(oracles)
+    frames = pd.read_csv(tmp_path / "robustness_synthetic_frames.csv.gz")
+    assert {"cell", "seed", "variant", "method", "frame", "status", "site_err_mm"} <= set(frames)
+    assert len(frames) == len(runs) * 6 and set(frames["noise_sigma"]) == {0.0, 5.0}
+    det = pd.read_csv(tmp_path / "robustness_synthetic_detector.csv")
+    assert list(det["variant"]) == ["a", "b", "all"]
+    # oracle-shift: 10 mm site error is neither bad nor good; oracle-truth frames are good
+    assert det["bad"].sum() == 0 and det.iloc[-1]["alarms_on_good"] == 0
+    assert "| all |" in (tmp_path / "robustness_synthetic_detector.md").read_text()
+    assert (tmp_path / "robustness_synthetic.png").stat().st_size > 1000
+    assert not list(tmp_path.glob(".*"))
