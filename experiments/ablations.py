@@ -11,12 +11,16 @@ speed          frame stride 1, 2, 3 of the same rendered motion            gradi
 components     each default-tracker component off in turn (iterations,     gradient, constrained
                pyramid, reference, robust loss)
 rounds         the section-3 surface estimation, per round                 estimated
+robustness     resolution × shading × speed × noise, three tracker          gradient, constrained
+               variants (:mod:`experiments.robustness`)
 =============  ==========================================================  ===================
 
 A setting with image noise is run with ``seeds`` render seeds; the tables report the
-median and the min–max over seeds (``<metric>``, ``<metric>_min``, ``<metric>_max``).
-Outputs: ``<kind>_<scene>.csv`` (aggregated), ``<kind>_<scene>_runs.csv`` (one row per
-run), ``<kind>_<scene>.png``.
+median and the min–max over seeds (``<metric>``, ``<metric>_min``, ``<metric>_max``) and
+the lost runs. Outputs: ``<kind>_<scene>.csv`` (aggregated), ``<kind>_<scene>_runs.csv``
+(one row per run), ``<kind>_<scene>.png``. Every (setting, seed, method) is one task of
+:func:`experiments.executor.run_tasks` (in this process, on a LocalCluster or on a Dask
+scheduler; finished tasks are kept for a rerun).
 """
 
 from __future__ import annotations

@@ -75,7 +75,7 @@ __all__ = [
     "main",
 ]
 
-OUT = Path(__file__).resolve().parent.parent / "results" / "bench"
+OUT = Path("results") / "bench"  # under the current directory, never inside the package
 REFERENCE = "constrained"  # the ratio column is relative to geotrack's default + constraints
 RESOLUTIONS = ((320, 240), (640, 480), (1280, 960))
 ARM_BODIES = ("upper_arm_r", "lower_arm_r", "hand_r")
@@ -468,7 +468,7 @@ def run(args) -> int:
     import sim_scenes
 
     names = _check(args)
-    out = Path(args.out) if args.out else OUT
+    out = Path(args.out) if args.out else Path.cwd() / OUT
     seq = sim_scenes.render(
         args.scene, n_frames=args.frames, width=args.width, height=args.height, seed=args.seed
     )

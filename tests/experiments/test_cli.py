@@ -121,13 +121,13 @@ def test_default_output_is_under_the_current_directory(tmp_path, monkeypatch):
     assert run._results(args, "ski") == Path("elsewhere")
 
 
-def test_interrupt_is_one_line_exit_130_and_writes_nothing(tmp_path, capsys, monkeypatch):
+def test_interrupt_is_one_line_exit_130_and_writes_nothing(sequence, tmp_path, capsys, monkeypatch):
     from experiments import methods as registry
 
     def interrupted(ctx):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(run, "render_scene", lambda scene, **kw: _tiny_sequence())
+    monkeypatch.setattr(run, "render_scene", lambda scene, **kw: sequence)
     registry.register(registry.Method("oracle-interrupt", "test only", interrupted))
     try:
         code = run.main(["door", "--methods", "oracle-interrupt", "--out", str(tmp_path / "out")])
@@ -137,29 +137,6 @@ def test_interrupt_is_one_line_exit_130_and_writes_nothing(tmp_path, capsys, mon
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("experiments.run: interrupted;") and "Traceback" not in err[-1]
     assert not (tmp_path / "out").exists()
-
-
-def _tiny_sequence():
-    import numpy as np
-
-    from tests.experiments.conftest import T, _camera
-    from sim_scenes import Sequence
-    from sim_scenes.body import body_xml
-
-    import mujoco
-
-    xml = body_xml()
-    model = mujoco.MjModel.from_xml_string(xml)
-    return Sequence(
-        frames=np.zeros((T, 48, 64, 3), np.uint8),
-        qpos=np.tile(model.qpos0, (T, 1)),
-        joint_names=[model.joint(i).name for i in range(model.njnt)],
-        fps=30.0,
-        camera=_camera(),
-        body_xml=xml,
-        scene_xml=xml,
-        config={"scene": "door", "n_frames": T, "seed": 0},
-    )
 
 
 @pytest.mark.slow

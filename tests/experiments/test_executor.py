@@ -52,7 +52,7 @@ def test_local_cluster_of_two_workers_gives_the_in_process_numbers(in_process, t
     assert len(runs) == len(SEEDS) * len(METHODS)
     # the clip is not trivial: the tracker moved (errors far above round-off)
     assert (runs["mpjpe_mm"] > 1.0).all()
-    pd.testing.assert_frame_equal(_numbers(runs), _numbers(in_process))
+    pd.testing.assert_frame_equal(_numbers(runs), _numbers(in_process), check_exact=True)
 
 
 @contextlib.contextmanager
@@ -101,7 +101,7 @@ def test_scheduler_started_from_the_command_line_gives_the_in_process_numbers(in
     with _command_line_cluster(tmp_path) as address:
         assert address.startswith("tcp://127.0.0.1:")
         runs = _bench(tmp_path, "scheduler", scheduler=address)
-    pd.testing.assert_frame_equal(_numbers(runs), _numbers(in_process))
+    pd.testing.assert_frame_equal(_numbers(runs), _numbers(in_process), check_exact=True)
 
 
 @pytest.mark.slow
@@ -111,9 +111,9 @@ def test_run_scene_with_two_jobs_gives_the_in_process_numbers():
     one = run_scene("ski", seed=0, methods=METHODS, jobs=1, progress=False, **TINY)
     two = run_scene("ski", seed=0, methods=METHODS, jobs=2, progress=False, **TINY)
     assert list(two.methods) == METHODS
-    pd.testing.assert_frame_equal(_numbers(two.summary), _numbers(one.summary))
+    pd.testing.assert_frame_equal(_numbers(two.summary), _numbers(one.summary), check_exact=True)
     pd.testing.assert_frame_equal(
-        two.metrics.drop(columns="time_ms"), one.metrics.drop(columns="time_ms")
+        two.metrics.drop(columns="time_ms"), one.metrics.drop(columns="time_ms"), check_exact=True
     )
 
 
