@@ -34,7 +34,7 @@ import pandas as pd
 
 import geotrack
 from experiments import figures as F
-from experiments.executor import Render, Track, default_store, run_tasks
+from experiments.executor import Render, Track, run_tasks
 from experiments.io import save_figure, staged_dir, write_csv
 from geotrack.errors import GeoTrackError
 
@@ -295,7 +295,14 @@ def run_ablation(
         noise_sigma=noise_sigma,
         shading=shading,
     )
-    results = _execute(tasks, workers, scheduler, progress, resume, f"{kind} {scene}")
+    results = run_tasks(
+        tasks,
+        workers=workers,
+        scheduler=scheduler,
+        resume=resume,
+        progress=progress,
+        desc=f"{kind} {scene}",
+    )
     with staged_dir(out) as tmp:
         if kind == "rounds":
             _write_rounds(tmp, scene, results)
@@ -310,10 +317,3 @@ def run_ablation(
             save_figure(fig, tmp / f"{kind}_{scene}.png")
             plt.close(fig)
     return Path(out) / f"{kind}_{scene}.csv"
-
-
-def _execute(tasks, workers, scheduler, progress, resume, desc) -> list:
-    store = default_store() if resume else None
-    return run_tasks(
-        tasks, workers=workers, scheduler=scheduler, store=store, progress=progress, desc=desc
-    )

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from experiments.executor import Render, Track, default_store, run_tasks
+from experiments.executor import Render, Track, run_tasks
 from experiments.io import staged_dir, write_csv, write_json, write_text
 
 __all__ = [
@@ -223,7 +223,7 @@ def run_benchmark(
         tasks(scenes, seeds, methods, n_frames=n_frames, width=width, height=height),
         workers=workers,
         scheduler=scheduler,
-        store=default_store() if resume else None,
+        resume=resume,
         progress=progress,
         desc="benchmark",
     )

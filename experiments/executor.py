@@ -13,9 +13,9 @@ re-weighted, with TrackerOptions overrides) scored against the truth; it returns
 
 On Dask each distinct :class:`Render` is one task that renders the scene into the
 content-keyed render cache (``GEOTRACK_CACHE``) — or finds it there — and the track tasks
-that need it depend on it and read it from that cache. A worker keeps the last sequence it
-loaded in memory, and tasks are submitted grouped by render so that consecutive tasks on a
-worker mostly reuse it. On several machines the cache directory must be shared (e.g. NFS),
+that need it depend on it and read it from that cache. A worker keeps the last two
+sequences it loaded in memory, and tasks run in render order (Dask priorities) so that
+consecutive tasks on a worker mostly reuse them. On several machines the cache directory must be shared (e.g. NFS),
 otherwise each worker renders a sequence once for itself on first use.
 
 Resume: with a :class:`Store`, each finished task's result is written (atomically) to a
@@ -45,7 +45,17 @@ from tqdm import tqdm
 from experiments.io import atomic_path
 from geotrack.errors import GeoTrackError
 
-__all__ = ["Render", "Track", "Store", "run_tasks", "client", "task_key", "code_version"]
+__all__ = [
+    "Render",
+    "Track",
+    "Store",
+    "run_tasks",
+    "client",
+    "task_key",
+    "code_version",
+    "render_scene",
+    "scene_names",
+]
 
 log = logging.getLogger(__name__)
 
@@ -59,13 +69,47 @@ _NUMERIC_SOURCES = (
     "experiments/evaluate.py",
     "experiments/metrics.py",
     "experiments/runner.py",
+    "experiments/executor.py",
 )
 _NUMERIC_PACKAGES = ("numpy", "scipy", "mujoco", "opencv-python-headless", "pandas")
 
 
+def _sim_scenes():
+    try:
+        import sim_scenes
+    except ImportError as exc:  # the package is part of this project; say so
+        raise GeoTrackError(
+            f"cannot import sim_scenes ({exc}); install the project with pip install -e ."
+        ) from exc
+    return sim_scenes
+
+
+def scene_names() -> list[str]:
+    return list(_sim_scenes().names())
+
+
+def render_scene(
+    scene: str, *, n_frames=None, seed=0, width=None, height=None, noise_sigma=0.0, shading=True
+):
+    """``sim_scenes.render`` with the disk cache on (GEOTRACK_CACHE)."""
+    names = scene_names()
+    if scene not in names:
+        raise GeoTrackError(f"unknown scene {scene!r}; valid scenes are {', '.join(names)}")
+    return _sim_scenes().render(
+        scene,
+        n_frames=n_frames,
+        width=width,
+        height=height,
+        seed=seed,
+        noise_sigma=noise_sigma,
+        shading=shading,
+        cache=True,
+    )
+
+
 @dataclass(frozen=True)
 class Render:
-    """A scene render: the arguments of ``experiments.run.render_scene``."""
+    """A scene render: the arguments of :func:`render_scene`."""
 
     scene: str
     seed: int = 0
@@ -80,10 +124,8 @@ class Render:
         return _load(self)
 
 
-@functools.lru_cache(maxsize=1)
+@functools.lru_cache(maxsize=2)  # a worker alternates between two renders at most
 def _load(render: Render):
-    from experiments.run import render_scene
-
     seq = render_scene(**dataclasses.asdict(render))
     # methods and scoring read neither; at 1280x960 they are 1 GB of a worker's memory
     return dataclasses.replace(seq, depth=None, segmentation=None)
@@ -292,6 +334,7 @@ def run_tasks(
     workers: int = 1,
     scheduler: str | None = None,
     seq=None,
+    resume: bool = False,
     store: Store | None = None,
     progress: bool = True,
     desc: str = "runs",
@@ -307,13 +350,17 @@ def run_tasks(
         Address of an existing Dask scheduler (``tcp://HOST:PORT``); overrides ``workers``.
     seq : sim_scenes.Sequence, optional
         The sequence of the tasks whose ``render`` is None (sent to the workers once).
+    resume : bool
+        Read finished results from, and write new ones to, ``store`` (default
+        :func:`default_store`); the tasks found there are not run again.
     store : Store, optional
-        Finished results are read from / written to it (resume).
+        Where results are kept with ``resume`` (default ``$GEOTRACK_CACHE/runs``).
     progress : bool
         A tqdm bar over finished tasks (and, in this process, one over frames).
     """
     tasks = list(tasks)
     keys = [task_key(t) for t in tasks]
+    store = (store or default_store()) if resume else None
     # only rendered tasks are stored: an in-memory sequence is not part of the key
     if store is not None and any(t.render is None for t in tasks):
         store = None
@@ -361,16 +408,20 @@ def _run_distributed(tasks, todo, keys, results, workers, scheduler, seq, store,
             data = c.scatter(dataclasses.replace(seq, depth=None, segmentation=None))
         renders = {}
         futures = {}
-        for i in order:
-            t = tasks[i]
+        # explicit priorities (higher runs first): tasks in this order, each render just
+        # before its first track, so the workers go through the renders one by one
+        for rank, i in enumerate(order):
+            t, priority = tasks[i], -2 * rank
             if t.render is None:
-                fut = c.submit(_run, t, data, key=f"track-{i}-{keys[i]}", pure=False)
+                fut = c.submit(_run, t, data, key=f"track-{i}-{keys[i]}", priority=priority)
             else:
                 if t.render not in renders:
                     renders[t.render] = c.submit(
-                        _ensure_rendered, t.render, key=_render_key(t.render), pure=False
+                        _ensure_rendered, t.render, key=_render_key(t.render), priority=priority + 1
                     )
-                fut = c.submit(_run_after, renders[t.render], t, key=f"track-{i}-{keys[i]}")
+                fut = c.submit(
+                    _run_after, renders[t.render], t, key=f"track-{i}-{keys[i]}", priority=priority
+                )
             futures[fut] = i
         try:
             for fut in as_completed(list(futures)):

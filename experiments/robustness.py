@@ -40,7 +40,7 @@ import pandas as pd
 
 import geotrack
 from experiments.ablations import aggregate
-from experiments.executor import Render, Track, default_store, run_tasks
+from experiments.executor import Render, Track, run_tasks
 from experiments.io import save_figure, staged_dir, write_csv, write_text
 from geotrack.errors import GeoTrackError
 
@@ -316,7 +316,7 @@ def run_robustness(
         all_tasks,
         workers=workers,
         scheduler=scheduler,
-        store=default_store() if resume else None,
+        resume=resume,
         progress=progress,
         desc="robustness",
     )

@@ -47,6 +47,7 @@ from experiments.cli import (
     positive_int,
     seed_list,
 )
+from experiments.executor import render_scene, scene_names
 from experiments.io import staged_dir, write_json, write_text
 from experiments.methods import METHODS, get_methods
 from experiments.runner import MethodResult, evaluate_sequence
@@ -102,39 +103,6 @@ class SceneResult:
 
     def row(self, method: str) -> dict:
         return self.methods[method].summary
-
-
-def _sim_scenes():
-    try:
-        import sim_scenes
-    except ImportError as exc:  # the package is part of this project; say so
-        raise GeoTrackError(
-            f"cannot import sim_scenes ({exc}); install the project with pip install -e ."
-        ) from exc
-    return sim_scenes
-
-
-def scene_names() -> list[str]:
-    return list(_sim_scenes().names())
-
-
-def render_scene(
-    scene: str, *, n_frames=None, seed=0, width=None, height=None, noise_sigma=0.0, shading=True
-):
-    """``sim_scenes.render`` with the disk cache on (GEOTRACK_CACHE)."""
-    names = scene_names()
-    if scene not in names:
-        raise GeoTrackError(f"unknown scene {scene!r}; valid scenes are {', '.join(names)}")
-    return _sim_scenes().render(
-        scene,
-        n_frames=n_frames,
-        width=width,
-        height=height,
-        seed=seed,
-        noise_sigma=noise_sigma,
-        shading=shading,
-        cache=True,
-    )
 
 
 def _versions() -> dict:

@@ -133,15 +133,15 @@ def test_finished_tasks_are_read_back_instead_of_run(sequence, oracles, tmp_path
     )
     store = Store(tmp_path / "runs")
     tasks = [Track(Render("synthetic", s), "oracle-truth", tags={"seed": s}) for s in (0, 1)]
-    first = run_tasks(tasks, store=store, progress=False)
+    first = run_tasks(tasks, resume=True, store=store, progress=False)
     assert len(calls) == 2 and len(list(store.root.glob("*.pkl"))) == 2
-    again = run_tasks(tasks, store=store, progress=False)
+    again = run_tasks(tasks, resume=True, store=store, progress=False)
     assert len(calls) == 2  # nothing ran twice
     assert [r.summary for r in again] == [r.summary for r in first]
     assert [r.summary["seed"] for r in again] == [0, 1]
     # a corrupt entry is run again, not trusted
     store.path(task_key(tasks[0])).write_bytes(b"not a pickle")
-    run_tasks(tasks, store=store, progress=False)
+    run_tasks(tasks, resume=True, store=store, progress=False)
     assert len(calls) == 3
     assert not list(store.root.glob(".*"))  # no temporary files left
 
