@@ -15,8 +15,9 @@ On Dask each distinct :class:`Render` is one task that renders the scene into th
 content-keyed render cache (``GEOTRACK_CACHE``) — or finds it there — and the track tasks
 that need it depend on it and read it from that cache. A worker keeps the last two
 sequences it loaded in memory, and tasks run in render order (Dask priorities) so that
-consecutive tasks on a worker mostly reuse them. On several machines the cache directory must be shared (e.g. NFS),
-otherwise each worker renders a sequence once for itself on first use.
+consecutive tasks on a worker mostly reuse them. On several machines the cache directory
+must be shared (e.g. NFS), otherwise each worker renders a sequence once for itself on
+first use.
 
 Resume: with a :class:`Store`, each finished task's result is written (atomically) to a
 file named by the SHA-256 of the task and of the source and package versions that produce
