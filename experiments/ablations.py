@@ -56,7 +56,7 @@ STRIDES = (1, 2, 3)
 METRICS = (
     "joint_rmse_deg",
     "mpjpe_mm",
-    "mpjpe_pa_mm",
+    "pa_mpjpe_mm",
     "site_err_mm",
     "site_parallel_mm",
     "site_violation_mm",

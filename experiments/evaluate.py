@@ -273,6 +273,8 @@ def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataF
         )
     cols.update({f"site_{key}": np.mean(v, axis=0) for key, v in per_site.items()})
     cols.update({f"err_{k}": v for k, v in errs.items()})
+    diag = getattr(out, "diagnostics", {}) or {}
+    cols.update({f"diag_{k}": v for k, v in diag.items() if len(v) == t})
     return pd.DataFrame(cols)
 
 
@@ -322,8 +324,6 @@ def summary_row(
         "accel_err_mm_per_frame2": float(table["accel_err_mm_per_frame2"].mean()),
         "jitter_mm_per_frame3": float(table["jitter_mm_per_frame3"].mean()),
     }
-    # the old name of pa_mpjpe_mm, still read by experiments.ablations.METRICS
-    row["mpjpe_pa_mm"] = row["pa_mpjpe_mm"]
     if "site_err_mm" in table:
         row.update(
             {

@@ -115,6 +115,9 @@ class MethodOutput:
         ``round``, ``distance_m`` and ``surface`` (a geotrack locus); else empty.
     note : str
         A method's own summary (the surface estimation's stop status and message).
+    diagnostics : dict of str to ndarray of shape (T,)
+        The tracker's per-frame evidence (``geotrack.FrameDiagnostics`` fields other than
+        the ones above; tuples joined by "|"), for the loss-detector study.
     """
 
     qpos: np.ndarray
@@ -123,6 +126,7 @@ class MethodOutput:
     iterations: np.ndarray
     surfaces: tuple = ()
     note: str = ""
+    diagnostics: dict = field(default_factory=dict)
 
 
 #: ``Method.reads`` values: the context fields beyond frames, camera, model and q0.
@@ -162,9 +166,28 @@ def get_methods(names=None) -> list[Method]:
     return [METHODS[n] for n in names]
 
 
+_OWN_COLUMNS = ("status", "seconds", "iterations")
+
+
+def _diagnostic_columns(diags) -> dict:
+    """Per-frame columns of every FrameDiagnostics field (tuples joined by "|")."""
+    if not diags or not dataclasses.is_dataclass(diags[0]):
+        return {}
+    cols = {}
+    for f in dataclasses.fields(diags[0]):
+        if f.name in _OWN_COLUMNS:
+            continue
+        values = [getattr(d, f.name, None) for d in diags]
+        if isinstance(values[0], tuple):
+            values = ["|".join(map(str, v or ())) for v in values]
+        cols[f.name] = np.array(values)
+    return cols
+
+
 def _from_track(result, surfaces=()) -> MethodOutput:
     diags = result.diagnostics
     return MethodOutput(
+        diagnostics=_diagnostic_columns(diags),
         qpos=np.asarray(result.qpos, dtype=float),
         seconds=np.array([float(getattr(d, "seconds", np.nan)) for d in diags]),
         status=tuple(

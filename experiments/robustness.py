@@ -76,7 +76,7 @@ VARIANTS = {
 }
 #: Summary columns aggregated per cell.
 METRICS = ("site_err_mm", "mpjpe_mm", "joint_rmse_deg")
-#: Columns of the per-frame table (besides the tags).
+#: Columns of the per-frame table (besides the tags and the tracker's ``diag_*`` evidence).
 FRAME_COLUMNS = ("frame", "status", "site_err_mm", "mpjpe_mm")
 
 #: Loss-detector frame classes (mm) and targets.
@@ -334,7 +334,11 @@ def run_robustness(
             write_csv(tmp / f"robustness_{scene}.csv", agg, float_format="%.6g")
             cols = [*tag_cols, "method", *FRAME_COLUMNS]
             frames = pd.concat(
-                [r.frames[[c for c in cols if c in r.frames]] for r in mine], ignore_index=True
+                [
+                    r.frames[[c for c in r.frames if c in cols or c.startswith("diag_")]]
+                    for r in mine
+                ],
+                ignore_index=True,
             )
             write_csv(
                 tmp / f"robustness_{scene}_frames.csv.gz",

@@ -15,6 +15,7 @@ joint tracked). It shares the base scene's cache entry, so it is never rendered 
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import logging
 
@@ -102,6 +103,23 @@ def render(
     seed = _check_int("seed", seed, 0, 2**32 - 1)
     if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
         raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
+    if noise_sigma > 0:
+        # The noise is drawn after rendering (sim_scenes._scene), so a noisy sequence is
+        # the noiseless render plus the same draw: derived here, not rendered or cached.
+        clean = render(
+            name,
+            n_frames=n_frames,
+            width=width,
+            height=height,
+            seed=seed,
+            shading=shading,
+            cache=cache,
+        )
+        rng = np.random.default_rng([seed, 0x5EED])
+        frames = _render.add_noise(clean.frames, float(noise_sigma), rng)
+        return dataclasses.replace(
+            clean, frames=frames, config={**clean.config, "noise_sigma": float(noise_sigma)}
+        )
     config = {
         "scene": base,  # a variant is its base scene's render, and shares its cache entry
         "seed": seed,
