@@ -126,10 +126,12 @@ def bounded_solve(M, g, lower=None, upper=None) -> np.ndarray:
     this size).
     """
     n = len(g)
+    if not (np.all(np.isfinite(M)) and np.all(np.isfinite(g))):
+        return np.full(n, np.nan)
     try:
-        factor = scipy.linalg.cho_factor(M, lower=True)
-        x = scipy.linalg.cho_solve(factor, g)
-    except (np.linalg.LinAlgError, ValueError):  # not positive definite, or NaN/inf inside
+        factor = scipy.linalg.cho_factor(M, lower=True, check_finite=False)
+        x = scipy.linalg.cho_solve(factor, g, check_finite=False)
+    except np.linalg.LinAlgError:  # not positive definite
         return np.full(n, np.nan)
     lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, float)
     hi = np.full(n, np.inf) if upper is None else np.asarray(upper, float)

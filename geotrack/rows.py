@@ -30,7 +30,7 @@ def gradient_vectors(camera: Camera, points_cam, ex, ey) -> np.ndarray:
     return np.stack([camera.fx * ex / z, camera.fy * ey / z, -(X * ex + Y * ey) / z], 1)
 
 
-def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
+def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr, segments=None) -> np.ndarray:
     """Rows ``Gᵀ R J`` of eq. (4), shape (N, n_dofs).
 
     Parameters
@@ -41,6 +41,9 @@ def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
     points_world : ndarray of shape (N, 3), metres, world frame
     xpos, jacp, jacr : per-body origins (nbody, 3) and Jacobians (nbody, 3, n_dofs) from
         :meth:`BodyModel.body_jacobians`
+    segments : list of (body, start, stop), optional
+        The runs of ``bodies`` when it is sorted (``ModelPoints.segments``), to skip
+        finding them again.
 
     Notes
     -----
@@ -53,7 +56,7 @@ def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
     bodies = np.asarray(bodies)
     p = np.asarray(points_world)
     rows = np.empty((len(g), jacp.shape[2]))
-    order = None if _is_sorted(bodies) else np.argsort(bodies, kind="stable")
+    order = None if segments is not None or _is_sorted(bodies) else np.argsort(bodies)
     if order is not None:
         g, p, bodies = g[order], p[order], bodies[order]
     d = p - xpos[bodies]
@@ -61,7 +64,7 @@ def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr) -> np.ndarray:
     gxr[:, 0] = g[:, 1] * d[:, 2] - g[:, 2] * d[:, 1]
     gxr[:, 1] = g[:, 2] * d[:, 0] - g[:, 0] * d[:, 2]
     gxr[:, 2] = g[:, 0] * d[:, 1] - g[:, 1] * d[:, 0]
-    for b, lo, hi in body_segments(bodies):
+    for b, lo, hi in body_segments(bodies) if segments is None else segments:
         rows[lo:hi] = g[lo:hi] @ jacp[b] - gxr[lo:hi] @ jacr[b]
     if order is not None:
         rows[order] = rows.copy()
@@ -98,10 +101,13 @@ def constraint_rows(
     if not constraints:
         return np.zeros((0, body.n_dofs)), np.zeros(0), np.zeros(0)
     p, jac = body.site_jacobians(qpos, [c.site for c in constraints])
-    C, c, w = [], [], []
+    rows: list = [None] * len(constraints)
+    groups: dict[int, list[int]] = {}  # one linear_rows call per locus object
     for i, con in enumerate(constraints):
-        A, b = con.surface.linear_rows(p[i : i + 1])
-        C.append(A[0] @ jac[i])
-        c.append(b[0])
-        w.append(np.full(len(b[0]), con.weight))
+        groups.setdefault(id(con.surface), []).append(i)
+    for members in groups.values():
+        A, b = constraints[members[0]].surface.linear_rows(p[members])
+        for k, i in enumerate(members):
+            rows[i] = (A[k] @ jac[i], b[k], np.full(len(b[k]), constraints[i].weight))
+    C, c, w = zip(*rows, strict=True)
     return np.concatenate(C), np.concatenate(c), np.concatenate(w)

@@ -81,6 +81,7 @@ __all__ = [
     "track",
     "frame_status",
     "frame_issues",
+    "drive",
 ]
 
 log = logging.getLogger("geotrack")
@@ -917,7 +918,8 @@ class Tracker:
                 ok = inside(uv, cam.width, cam.height) & (pc[:, 2] > 0)
                 s = sample(stacks[level], np.where(ok[:, None], uv, 0.0))
                 e, ex, ey = s[:, 0], s[:, 1], s[:, 2]
-                A = pixel_rows(gradient_vectors(cam, pc, ex, ey), R, bodies, pw, xpos, jacp, jacr)
+                G = gradient_vectors(cam, pc, ex, ey)
+                A = pixel_rows(G, R, bodies, pw, xpos, jacp, jacr, pts.segments)
                 ref = tval
                 if opt.brightness_gain_offset:  # the previous frame's photometric fit
                     ref = self.gain[level][bodies] * ref + self.offset[level][bodies]
@@ -1149,10 +1151,17 @@ def track(
     TrackResult
     """
     check_camera(camera)
-    if isinstance(frames, np.ndarray) or isinstance(frames, list | tuple):
-        frames = check_frames(frames, camera)
-    qs, diags = [], []
-    with Tracker(camera, model, q0, constraints, options) as tracker:
+    return drive(Tracker(camera, model, q0, constraints, options), frames, callback)
+
+
+def drive(tracker, frames, callback: Callable[[int], None] | None = None) -> TrackResult:
+    """The per-frame driver every tracker shares: feed ``frames`` (an array or any iterable
+    of frames) to ``tracker.step`` one by one, collect poses and diagnostics, close the
+    tracker (also on error) and return the :class:`TrackResult`."""
+    with tracker:
+        if isinstance(frames, np.ndarray | list | tuple):
+            frames = check_frames(frames, tracker.camera)
+        qs, diags = [], []
         for frame in frames:
             result = tracker.step(frame)
             qs.append(result.qpos)

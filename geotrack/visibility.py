@@ -9,6 +9,7 @@ body-local coordinates so they move with the pose (the model pixels of eq. 4).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -44,16 +45,26 @@ class ModelPoints:
     def __len__(self) -> int:
         return len(self.body)
 
+    @functools.cached_property
+    def segments(self) -> list[tuple[int, int, int]] | None:
+        """``(body, start, stop)`` of each run of one body when the points are sorted by
+        body (as the tracker keeps them), else None."""
+        b = self.body
+        if len(b) == 0 or np.any(b[1:] < b[:-1]):
+            return None
+        starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+        stops = np.r_[starts[1:], len(b)]
+        return [(int(b[lo]), int(lo), int(hi)) for lo, hi in zip(starts, stops, strict=True)]
+
     def world(self, xpos: np.ndarray, xmat: np.ndarray) -> np.ndarray:
         """World positions (N, 3), metres, given body poses ``xpos`` (nbody, 3), ``xmat``
         (nbody, 3, 3) from :meth:`BodyModel.body_poses`."""
-        b = self.body
-        if len(b) > 1 and np.all(b[1:] >= b[:-1]):  # sorted: one product per body
+        if self.segments is not None and len(self.body) > 1:  # one product per body
             out = np.empty_like(self.local)
-            starts = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
-            for lo, hi in zip(starts, np.r_[starts[1:], len(b)], strict=True):
-                out[lo:hi] = self.local[lo:hi] @ xmat[b[lo]].T + xpos[b[lo]]
+            for b, lo, hi in self.segments:
+                out[lo:hi] = self.local[lo:hi] @ xmat[b].T + xpos[b]
             return out
+        b = self.body
         return xpos[b] + np.einsum("nij,nj->ni", xmat[b], self.local)
 
     def subset(self, index) -> ModelPoints:

@@ -1,6 +1,7 @@
 """Flow-then-fit trackers: what a user would pick instead of the gradient constraint.
 
-Both trackers follow the same loop as :func:`geotrack.track` and return its
+Both trackers are streaming steppers run by the per-frame driver of :func:`geotrack.track`
+(:func:`geotrack.tracker.drive`) and return its
 :class:`~geotrack.tracker.TrackResult`; only the image measurement differs:
 
 - :func:`track_flow` (dense): optical flow from frame t − 1 to frame t (DIS or Farneback,
@@ -39,16 +40,19 @@ from geotrack.gradients import sample
 from geotrack.surfaces import SiteConstraint
 from geotrack.tracker import (
     FrameDiagnostics,
+    FrameResult,
     FrameStatus,
     TrackResult,
     constraint_distance,
+    drive,
     frame_status,
-    track_result,
 )
-from geotrack.validation import check_camera, check_constraints, check_frames, check_model
+from geotrack.validation import check_camera, check_constraints, check_frame, check_model
 from geotrack.visibility import ModelPoints, ModelRenderer
 
 __all__ = [
+    "FlowTracker",
+    "KLTTracker",
     "FlowFitOptions",
     "KLTFitOptions",
     "FlowFrameDiagnostics",
@@ -188,15 +192,8 @@ class FlowFrameDiagnostics(FrameDiagnostics):
     flow_seconds: float = float("nan")
 
 
-def _validate(frames, camera, model, q0, constraints, options, cls):
-    check_camera(camera)
-    check_model(model)
-    options = cls() if options is None else options
-    if not isinstance(options, cls):
-        raise GeoTrackError(f"options must be {cls.__name__}; got {type(options).__name__}")
-    frames = check_frames(frames, camera)
-    q0 = model.check_qpos(q0, "q0")
-    return frames, q0, check_constraints(constraints, model), options
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
 
 
 def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray, tuple]:
@@ -210,8 +207,160 @@ def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray,
     return fit.qpos, ()
 
 
-def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
+class _FitTracker:
+    """What the flow-then-fit trackers share: inputs, the renderer, the per-frame record.
+
+    Subclasses implement ``_first(gray) -> (n_points, seconds_in_flow)`` and
+    ``_next(gray) -> (fit, n_points, seconds_in_flow)``; :meth:`step` does the rest, and
+    :func:`geotrack.tracker.drive` runs them over a video like the tracker itself.
+    """
+
+    options_type: type = FitOptions
+
+    def __init__(self, camera, model, q0, constraints=(), options=None):
+        self.camera = check_camera(camera)
+        self.model = check_model(model)
+        options = self.options_type() if options is None else options
+        if not isinstance(options, self.options_type):
+            raise GeoTrackError(
+                f"options must be {self.options_type.__name__}; got {type(options).__name__}"
+            )
+        self.options = options
+        self.q = self.model.clip(self.model.check_qpos(q0, "q0"))
+        self.constraints = check_constraints(constraints, self.model)
+        self.renderer = ModelRenderer(self.model, self.camera)
+        self.index = -1
+        self.n_first = 0
+        self.gray_prev = None
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def step(self, frame) -> FrameResult:
+        frame = check_frame(frame, self.camera)
+        start = time.perf_counter()
+        self.index += 1
+        gray = to_gray(frame)
+        model = self.model
+        if self.index == 0:
+            self.n_first, flow_seconds = self._first(gray)
+            diag = FlowFrameDiagnostics(
+                0,
+                0.0,
+                self.n_first,
+                constraint_distance(model, self.q, self.constraints),
+                FrameStatus.OK,
+                time.perf_counter() - start,
+                flow_seconds=flow_seconds,
+            )
+        else:
+            q_prev = self.q
+            fit, n_points, flow_seconds = self._next(gray)
+            self.q, issues = _accept(model, q_prev, fit, n_points, self.n_first, self.options)
+            status = frame_status(issues)
+            if issues:
+                log.warning("frame %d: %s (%s)", self.index, status.name, ", ".join(issues))
+            flow_seconds += self._after(gray, fit, issues)
+            diag = FlowFrameDiagnostics(
+                fit.iterations,
+                _rms(fit.residuals_px),
+                n_points,
+                constraint_distance(model, self.q, self.constraints),
+                status,
+                time.perf_counter() - start,
+                issues=issues,
+                flow_seconds=flow_seconds,
+            )
+        self.gray_prev = gray
+        return FrameResult(self.index, self.q.copy(), diag)
+
+    def _after(self, gray, fit, issues) -> float:
+        """Work after the frame's pose is known; returns the seconds spent in flow."""
+        return 0.0
+
+
+class FlowTracker(_FitTracker):
+    """Dense optical flow between consecutive frames, then a model fit per frame (a
+    streaming tracker like :class:`geotrack.Tracker`, options a :class:`FlowFitOptions`)."""
+
+    options_type = FlowFitOptions
+
+    def __init__(self, camera, model, q0, constraints=(), options=None):
+        super().__init__(camera, model, q0, constraints, options)
+        self.flow_fn = dense_flow(self.options.method)
+
+    def _view(self):
+        o = self.options
+        return self.renderer.visible_points(self.q, erosion_px=o.erosion_px, stride=o.point_stride)
+
+    def _first(self, gray):
+        self.view = self._view()
+        return len(self.view[0]), 0.0
+
+    def _next(self, gray):
+        t_flow = time.perf_counter()
+        flow = self.flow_fn(self.gray_prev, gray)
+        flow_seconds = time.perf_counter() - t_flow
+        points, uv = self.view[0], self.view[1]  # model pixels at the pose of frame t − 1
+        targets = uv + sample(flow, uv)
+        fit = fit_to_targets(
+            self.model, self.camera, self.q, points, targets, self.constraints, self.options.fit
+        )
+        return fit, len(points), flow_seconds
+
+    def _after(self, gray, fit, issues) -> float:
+        self.view = self._view()
+        return 0.0
+
+
+class KLTTracker(_FitTracker):
+    """Sparse KLT corners on the model, then a model fit per frame (options a
+    :class:`KLTFitOptions`)."""
+
+    options_type = KLTFitOptions
+
+    def _first(self, gray):
+        empty = ModelPoints(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
+        self.corners, seconds = _refresh(
+            _Corners(np.zeros((0, 2), np.float32), empty),
+            gray,
+            self.q,
+            self.renderer,
+            self.options,
+        )
+        return len(self.corners), seconds
+
+    def _next(self, gray):
+        corners = self.corners
+        t_flow = time.perf_counter()
+        tracked, ok = track_features(self.gray_prev, gray, corners.uv, self.options.klt)
+        flow_seconds = time.perf_counter() - t_flow
+        corners.uv = tracked
+        corners.keep(ok)
+        fit = fit_to_targets(
+            self.model,
+            self.camera,
+            self.q,
+            corners.points,
+            corners.uv,
+            self.constraints,
+            self.options.fit,
+        )
+        return fit, len(corners), flow_seconds
+
+    def _after(self, gray, fit, issues) -> float:
+        if issues in ((), ("few_points",)):
+            self.corners.keep(fit.residuals_px <= self.options.outlier_px)
+        self.corners, seconds = _refresh(self.corners, gray, self.q, self.renderer, self.options)
+        return seconds
 
 
 def track_flow(
@@ -228,7 +377,8 @@ def track_flow(
 
     Parameters
     ----------
-    frames : ndarray of shape (T, H, W, 3) or (T, H, W), uint8 or float brightness in [0, 1]
+    frames : ndarray of shape (T, H, W, 3) or (T, H, W), uint8 or float brightness in [0, 1],
+        or any iterable of frames
     camera : Camera, calibrated, of size W x H
     model : BodyModel, only its tracked joints move
     q0 : ndarray of shape (nq,), the pose in frame 0
@@ -241,75 +391,7 @@ def track_flow(
     TrackResult
         With :class:`FlowFrameDiagnostics` per frame.
     """
-    frames, q0, constraints, options = _validate(
-        frames, camera, model, q0, constraints, options, FlowFitOptions
-    )
-    flow_fn = dense_flow(options.method)
-    renderer = ModelRenderer(model, camera)
-    try:
-        return _track_flow(
-            frames, camera, model, q0, constraints, options, flow_fn, renderer, callback
-        )
-    finally:
-        renderer.close()
-
-
-def _track_flow(frames, camera, model, q0, constraints, options, flow_fn, renderer, callback):
-    T = len(frames)
-    qs = np.zeros((T, model.nq))
-    start = time.perf_counter()
-    qs[0] = model.clip(q0)
-    gray_prev = to_gray(frames[0])
-    view = renderer.visible_points(
-        qs[0], erosion_px=options.erosion_px, stride=options.point_stride
-    )
-    n_first = len(view[0])
-    diags = [
-        FlowFrameDiagnostics(
-            0,
-            0.0,
-            n_first,
-            constraint_distance(model, qs[0], constraints),
-            FrameStatus.OK,
-            time.perf_counter() - start,
-            flow_seconds=0.0,
-        )
-    ]
-    if callback is not None:
-        callback(0)
-    for t in range(1, T):
-        start = time.perf_counter()
-        gray = to_gray(frames[t])
-        t_flow = time.perf_counter()
-        flow = flow_fn(gray_prev, gray)
-        flow_seconds = time.perf_counter() - t_flow
-        points, uv = view[0], view[1]  # model pixels at the pose of frame t − 1
-        targets = uv + sample(flow, uv)
-        fit = fit_to_targets(model, camera, qs[t - 1], points, targets, constraints, options.fit)
-        qs[t], issues = _accept(model, qs[t - 1], fit, len(points), n_first, options)
-        status = frame_status(issues)
-        if issues:
-            log.warning("frame %d: %s (%s)", t, status.name, ", ".join(issues))
-        if t + 1 < T:
-            view = renderer.visible_points(
-                qs[t], erosion_px=options.erosion_px, stride=options.point_stride
-            )
-        diags.append(
-            FlowFrameDiagnostics(
-                fit.iterations,
-                _rms(fit.residuals_px),
-                len(points),
-                constraint_distance(model, qs[t], constraints),
-                status,
-                time.perf_counter() - start,
-                issues=issues,
-                flow_seconds=flow_seconds,
-            )
-        )
-        gray_prev = gray
-        if callback is not None:
-            callback(t)
-    return track_result(qs, diags)
+    return drive(FlowTracker(camera, model, q0, constraints, options), frames, callback)
 
 
 def track_klt(
@@ -331,14 +413,7 @@ def track_klt(
     TrackResult
         With :class:`FlowFrameDiagnostics` per frame (``n_points`` = corners fitted).
     """
-    frames, q0, constraints, options = _validate(
-        frames, camera, model, q0, constraints, options, KLTFitOptions
-    )
-    renderer = ModelRenderer(model, camera)
-    try:
-        return _track_klt(frames, camera, model, q0, constraints, options, renderer, callback)
-    finally:
-        renderer.close()
+    return drive(KLTTracker(camera, model, q0, constraints, options), frames, callback)
 
 
 class _Corners:
@@ -394,69 +469,6 @@ def _refresh(
         np.concatenate([corners.uv, uv[hit].astype(np.float32)]),
         ModelPoints.concatenate([corners.points, points.subset(hit)]),
     ), seconds
-
-
-def _track_klt(frames, camera, model, q0, constraints, options, renderer, callback):
-    T = len(frames)
-    qs = np.zeros((T, model.nq))
-    start = time.perf_counter()
-    qs[0] = model.clip(q0)
-    gray_prev = to_gray(frames[0])
-    empty = ModelPoints(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
-    corners, detect_seconds = _refresh(
-        _Corners(np.zeros((0, 2), np.float32), empty), gray_prev, qs[0], renderer, options
-    )
-    n_first = len(corners)
-    diags = [
-        FlowFrameDiagnostics(
-            0,
-            0.0,
-            n_first,
-            constraint_distance(model, qs[0], constraints),
-            FrameStatus.OK,
-            time.perf_counter() - start,
-            flow_seconds=detect_seconds,
-        )
-    ]
-    if callback is not None:
-        callback(0)
-    for t in range(1, T):
-        start = time.perf_counter()
-        gray = to_gray(frames[t])
-        t_flow = time.perf_counter()
-        tracked, ok = track_features(gray_prev, gray, corners.uv, options.klt)
-        flow_seconds = time.perf_counter() - t_flow
-        corners.uv = tracked
-        corners.keep(ok)
-        fit = fit_to_targets(
-            model, camera, qs[t - 1], corners.points, corners.uv, constraints, options.fit
-        )
-        qs[t], issues = _accept(model, qs[t - 1], fit, len(corners), n_first, options)
-        status = frame_status(issues)
-        if issues:
-            log.warning("frame %d: %s (%s)", t, status.name, ", ".join(issues))
-        n_fit = len(corners)
-        residual = _rms(fit.residuals_px)
-        if issues in ((), ("few_points",)):
-            corners.keep(fit.residuals_px <= options.outlier_px)
-        corners, detect_seconds = _refresh(corners, gray, qs[t], renderer, options)
-        flow_seconds += detect_seconds
-        diags.append(
-            FlowFrameDiagnostics(
-                fit.iterations,
-                residual,
-                n_fit,
-                constraint_distance(model, qs[t], constraints),
-                status,
-                time.perf_counter() - start,
-                issues=issues,
-                flow_seconds=flow_seconds,
-            )
-        )
-        gray_prev = gray
-        if callback is not None:
-            callback(t)
-    return track_result(qs, diags)
 
 
 BASELINES: dict[str, Callable[..., TrackResult]] = {
