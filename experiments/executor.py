@@ -7,7 +7,7 @@ re-weighted, with TrackerOptions overrides) scored against the truth; it returns
 - ``workers=1`` and no scheduler: one after the other in this process (per-frame progress
   bars, exceptions as they are);
 - ``workers=N > 1``: a ``distributed.LocalCluster`` of N worker processes with one thread
-  each, on 127.0.0.1 only, dashboard off;
+  each, on 127.0.0.1 only (the dashboard on a free port);
 - ``scheduler="tcp://HOST:PORT"``: an existing Dask scheduler (``dask scheduler`` and
   ``dask worker`` processes, or dask-jobqueue on a batch system).
 
@@ -303,7 +303,9 @@ def client(workers: int = 1, scheduler: str | None = None, timeout_s: float = 20
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            # a free port: None does not switch the dashboard off in distributed, and
+            # 8787 may belong to another cluster on the machine
+            dashboard_address=":0",
             silence_logs=logging.CRITICAL,  # task errors reach us through the futures
         )
     with cluster, Client(cluster) as c:

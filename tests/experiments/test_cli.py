@@ -107,7 +107,7 @@ def test_parser_accepts_the_documented_options():
 
 def test_benchmark_defaults_to_every_scene_and_takes_a_scene_list():
     args = run.parser().parse_args(["benchmark", "--seeds", "100,101", "--workers", "2"])
-    assert run._targets(args) == ("benchmark", ["door", "ski"])
+    assert run._targets(args) == ("benchmark", ["door", "door-full", "ski"])
     assert args.seeds == [100, 101] and args.workers == 2
     args = run.parser().parse_args(["benchmark", "--scenes", "ski", "--scheduler", "tcp://a:1"])
     assert run._targets(args) == ("benchmark", ["ski"])

@@ -137,7 +137,10 @@ def test_finished_tasks_are_read_back_instead_of_run(sequence, oracles, tmp_path
     assert len(calls) == 2 and len(list(store.root.glob("*.pkl"))) == 2
     again = run_tasks(tasks, resume=True, store=store, progress=False)
     assert len(calls) == 2  # nothing ran twice
-    assert [r.summary for r in again] == [r.summary for r in first]
+    # NaN-aware: metrics undefined on this clip (e.g. root columns) are NaN in both
+    pd.testing.assert_frame_equal(
+        pd.DataFrame([r.summary for r in again]), pd.DataFrame([r.summary for r in first])
+    )
     assert [r.summary["seed"] for r in again] == [0, 1]
     # a corrupt entry is run again, not trusted
     store.path(task_key(tasks[0])).write_bytes(b"not a pickle")
