@@ -1,81 +1,105 @@
 """Accuracy regression on short clips: the constraints must keep paying off.
 
-Each scene is rendered at 320x240 for 40 frames (seed 0, no noise, shading on, the scene's
-own constraints) and tracked by the robust default tracker without ("gradient") and with
-("constrained") the known constraints, through ``experiments.run.run_scene``.
+Each scene is rendered at 320x240 for 40 frames (dev seeds 0, 1, 2, no noise, shading on,
+the scene's own constraints) and tracked by the default tracker without ("gradient") and
+with ("constrained") the known constraints, through ``experiments.run.run_scene``.
 
 Where the numbers come from: ``run_scene(scene, methods=["gradient", "constrained"],
-n_frames=40, width=320, height=240)`` on 2026-12-12, last at tracker 9347a9f / scenes
-ef6f90e (the "measured" value in each comment). The tracker and scenes changed several
-times that day, and the same measurement then moved within the "range" given. Bounds:
-absolute errors 1.5x the largest value seen; ratios gradient / constrained about 2/3 of
-the smallest ratio seen, so the test fails only if the constraints lose most of their
-benefit or the tracker gets clearly worse.
+n_frames=40, width=320, height=240, seed=s)`` on 2026-12-15 with the per-body key-frame
+tracker (the "measured" values in the comments, seeds 0 / 1 / 2). Bounds: absolute errors
+1.5x the value measured on that seed; ratios gradient / constrained, taken as the median
+over the three seeds, about 2/3 of the measured median, so a test fails only if the
+constraints lose most of their benefit or the tracker gets clearly worse.
 """
 
+import numpy as np
 import pytest
 
 from experiments.run import run_scene
 
 pytestmark = pytest.mark.slow
 
-CLIP = dict(n_frames=40, width=320, height=240, seed=0, progress=False, jobs=1)
+SEEDS = (0, 1, 2)
+CLIP = dict(n_frames=40, width=320, height=240, progress=False, jobs=1)
+
+
+def _runs(scene):
+    return {s: run_scene(scene, methods=["gradient", "constrained"], seed=s, **CLIP) for s in SEEDS}
+
+
+def _median_ratio(runs, metric):
+    return float(
+        np.median([r.row("gradient")[metric] / r.row("constrained")[metric] for r in runs.values()])
+    )
 
 
 @pytest.fixture(scope="module")
 def ski():
-    return run_scene("ski", methods=["gradient", "constrained"], **CLIP)
+    return _runs("ski")
 
 
 def test_ski_constraints_beat_gradient_only(ski):
-    grad, cons = ski.row("gradient"), ski.row("constrained")
-    # measured: MPJPE 63.7 mm vs 22.5 mm → ratio 2.8 (range 2.8–7.4)
-    assert grad["mpjpe_mm"] / cons["mpjpe_mm"] > 1.8
-    # measured: ski contact-site error 82.5 mm vs 42.2 mm → ratio 2.0 (range 2.0–7.9)
-    assert grad["site_err_mm"] / cons["site_err_mm"] > 1.3
-    # measured: distance of the ski sites to the true slope 14.5 mm vs 0.011 mm → ratio 1300
-    # (range 24–1300)
-    assert grad["site_violation_mm"] / cons["site_violation_mm"] > 16.0
-    # measured: joint-angle RMSE 10.5 deg vs 4.20 deg → ratio 2.5 (range 1.7–2.5)
-    assert grad["joint_rmse_deg"] / cons["joint_rmse_deg"] > 1.15
+    # measured MPJPE gradient / constrained: 62.1 / 19.1, 69.2 / 32.8, 61.0 / 56.2 mm
+    # (ratios 3.2, 2.1, 1.1; median 2.1)
+    assert _median_ratio(ski, "mpjpe_mm") > 1.4
+    # ski contact-site error: 126 / 38.1, 139 / 57.0, 134 / 53.3 mm (median ratio 2.5)
+    assert _median_ratio(ski, "site_err_mm") > 1.6
+    # distance of the ski sites to the true slope: 49.9 / 0.0033, 69.7 / 0.0046,
+    # 84.6 / 0.048 mm (median ratio 15000)
+    assert _median_ratio(ski, "site_violation_mm") > 1000.0
+    # joint-angle RMSE: 5.41 / 4.24, 8.97 / 4.45, 11.3 / 7.21 deg (median ratio 1.57)
+    assert _median_ratio(ski, "joint_rmse_deg") > 1.05
 
 
-def test_ski_constrained_absolute_bounds(ski):
-    cons = ski.row("constrained")
-    assert cons["mpjpe_mm"] < 42.0  # measured 22.5 mm (range 22.0–27.7)
-    assert cons["site_err_mm"] < 64.0  # measured 42.2 mm (range 36.3–42.8)
-    assert cons["site_violation_mm"] < 0.25  # measured 0.011 mm (range 0.011–0.138)
-    assert cons["joint_rmse_deg"] < 9.0  # measured 4.20 deg (range 4.20–6.02)
-    assert cons["lost_frame"] == -1  # measured: never lost (gradient-only: lost at frame 20)
+@pytest.mark.parametrize(
+    "seed, mpjpe, site, violation, joints",
+    [(0, 19.1, 38.1, 0.0033, 4.24), (1, 32.8, 57.0, 0.0046, 4.45), (2, 56.2, 53.3, 0.048, 7.21)],
+)
+def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, joints):
+    cons = ski[seed].row("constrained")
+    assert cons["mpjpe_mm"] < 1.5 * mpjpe
+    assert cons["site_err_mm"] < 1.5 * site
+    assert cons["site_violation_mm"] < max(1.5 * violation, 0.02)
+    assert cons["joint_rmse_deg"] < 1.5 * joints
+    assert cons["lost_frame"] == -1  # measured: never lost (gradient-only: lost on 3 of 3)
     # one plane leaves the drift parallel to the slope (paper, sec. 4.1): measured, the
-    # parallel component is 99.99 % of the remaining site error (42.1734 of 42.1734 mm)
+    # parallel component is all of the remaining site error (to 5 digits, every seed)
     assert cons["site_parallel_mm"] > 0.95 * cons["site_err_mm"]
 
 
 @pytest.fixture(scope="module")
 def door():
-    return run_scene("door", methods=["gradient", "constrained"], **CLIP)
+    return _runs("door")
 
 
 def test_door_constraints_beat_gradient_only(door):
-    grad, cons = door.row("gradient"), door.row("constrained")
-    # measured: hand (grip_r) error 2.72 mm vs 0.143 mm → ratio 19 (range 11–26)
-    assert grad["site_err_mm"] / cons["site_err_mm"] > 7.0
-    # measured: distance of the hand to the true arc 2.21 mm vs 0.0016 mm → ratio 1400
-    # (range 156–1400)
-    assert grad["site_violation_mm"] / cons["site_violation_mm"] > 100.0
-    # measured: joint-angle RMSE 1.19 deg vs 0.350 deg → ratio 3.4 (range 3.4–7.5)
-    assert grad["joint_rmse_deg"] / cons["joint_rmse_deg"] > 2.2
-    # measured: MPJPE (of the moving bodies: spine, arms) 0.251 mm vs 0.252 mm: in 40 frames
-    # the door has only started to open and both track the joint centres to < 1 mm, so
-    # there is no factor to expect yet; the constraint must not make them worse
-    assert cons["mpjpe_mm"] < 1.2 * grad["mpjpe_mm"]
+    # measured hand (grip_r) error gradient / constrained: 0.345 / 0.149, 0.530 / 0.112,
+    # 1.91 / 0.119 mm (ratios 2.3, 4.7, 16; median 4.7)
+    assert _median_ratio(door, "site_err_mm") > 3.0
+    # distance of the hand to the true arc: 0.281 / 0.0115, 0.461 / 0.0151, 1.67 / 0.0071 mm
+    # (median ratio 30)
+    assert _median_ratio(door, "site_violation_mm") > 20.0
+    # joint-angle RMSE: 0.148 / 0.123, 0.228 / 0.148, 0.821 / 0.145 deg (median ratio 1.5)
+    assert _median_ratio(door, "joint_rmse_deg") > 1.0
+    # MPJPE (of the moving bodies: spine, arms): 0.156 / 0.150, 0.149 / 0.141,
+    # 0.173 / 0.171 mm: in 40 frames the door has only started to open and both track the
+    # joint centres to < 0.2 mm; the constraint must not make them worse
+    for r in door.values():
+        assert r.row("constrained")["mpjpe_mm"] < 1.2 * r.row("gradient")["mpjpe_mm"]
 
 
-def test_door_constrained_absolute_bounds(door):
-    cons = door.row("constrained")
-    assert cons["site_err_mm"] < 0.29  # measured 0.143 mm (range 0.104–0.194)
-    assert cons["site_violation_mm"] < 0.02  # measured 0.0016 mm (range 0.0016–0.0116)
-    assert cons["joint_rmse_deg"] < 0.53  # measured 0.350 deg (range 0.201–0.350)
-    assert cons["mpjpe_mm"] < 0.4  # measured 0.252 mm (range 0.154–0.263)
+@pytest.mark.parametrize(
+    "seed, site, violation, joints, mpjpe",
+    [
+        (0, 0.149, 0.0115, 0.123, 0.150),
+        (1, 0.112, 0.0151, 0.148, 0.141),
+        (2, 0.119, 0.0071, 0.145, 0.171),
+    ],
+)
+def test_door_constrained_absolute_bounds(door, seed, site, violation, joints, mpjpe):
+    cons = door[seed].row("constrained")
+    assert cons["site_err_mm"] < 1.5 * site
+    assert cons["site_violation_mm"] < 1.5 * violation
+    assert cons["joint_rmse_deg"] < 1.5 * joints
+    assert cons["mpjpe_mm"] < 1.5 * mpjpe
     assert cons["lost_frame"] == -1
