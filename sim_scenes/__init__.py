@@ -114,10 +114,12 @@ def render(
     }
     path = _cache.path_for(config)
     seq = None
+    if cache:
+        _cache.remove_stale_temporary_files(path.parent)
     if cache and path.is_file():
         try:
             seq = Sequence.load(path)
-        except (GeoTrackError, OSError, ValueError, KeyError) as err:
+        except GeoTrackError as err:  # damaged, truncated, empty or an older format
             log.warning("re-rendering: cached sequence %s is unreadable (%s)", path, err)
     if seq is None:
         motion = module.build(

@@ -9,9 +9,17 @@ loads without pickle. Format 2 added the prior; a format-1 file is refused with 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
-import tempfile
+import re
+import secrets
+import socket
+import struct
+import time
+import zipfile
+import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,7 +30,7 @@ from geotrack.errors import GeoTrackError
 from geotrack.prior import SurfacePrior
 from geotrack.surfaces import SiteConstraint
 
-__all__ = ["Sequence", "FORMAT_VERSION"]
+__all__ = ["Sequence", "FORMAT_VERSION", "atomic_write", "read_metadata", "stale_temporary_files"]
 
 FORMAT_VERSION = 2
 
@@ -155,20 +163,21 @@ class Sequence:
 
     @classmethod
     def load(cls, path) -> Sequence:
-        """Read a file written by :meth:`save`."""
+        """Read a file written by :meth:`save`.
+
+        Raises
+        ------
+        GeoTrackError
+            No file at ``path``; a damaged file (truncated, empty or bit-flipped: every
+            array is read whole, so zip's CRC-32 check runs on each); another format.
+        """
         path = Path(path)
-        if not path.is_file():
-            raise GeoTrackError(f"no sequence file at {str(path)!r}")
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode("utf-8"))
-            if meta.get("format_version") != FORMAT_VERSION:
-                raise GeoTrackError(
-                    f"{path} has sequence format {meta.get('format_version')!r}; "
-                    f"this code reads {FORMAT_VERSION}: render it again"
-                )
+        with _reading(path) as z:
+            meta = _metadata(z, path)
+            arrays = {name: z[name] for name in _ARRAYS if name in z.files}
             return cls(
-                frames=z["frames"],
-                qpos=z["qpos"],
+                frames=arrays["frames"],
+                qpos=arrays["qpos"],
                 joint_names=meta["joint_names"],
                 fps=meta["fps"],
                 camera=Camera.from_dict(meta["camera"]),
@@ -176,30 +185,163 @@ class Sequence:
                 scene_xml=meta["scene_xml"],
                 constraints=tuple(SiteConstraint.from_dict(c) for c in meta["constraints"]),
                 tracked_joints=tuple(meta["tracked_joints"]),
-                depth=z["depth"] if "depth" in z.files else None,
-                segmentation=z["segmentation"] if "segmentation" in z.files else None,
+                depth=arrays.get("depth"),
+                segmentation=arrays.get("segmentation"),
                 config=meta["config"],
                 prior=tuple(SurfacePrior.from_dict(p) for p in meta["prior"]),
             )
 
 
+_ARRAYS = ("frames", "qpos", "depth", "segmentation")
+
+# What reading a damaged or foreign file raises: zipfile and zlib on a bad header, CRC or
+# stream; numpy on a bad .npy header (ValueError) or an empty file (EOFError); KeyError /
+# TypeError / AttributeError on a meta document that is not a sequence's.
+_DAMAGED = (
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+    EOFError,
+    OSError,
+    ValueError,
+    KeyError,
+    TypeError,
+    AttributeError,
+    NotImplementedError,
+)
+
+
+@contextlib.contextmanager
+def _reading(path: Path) -> Iterator[np.lib.npyio.NpzFile]:
+    """Open a sequence file; any failure while the block reads it is a GeoTrackError."""
+    if not path.is_file():
+        raise GeoTrackError(f"no sequence file at {str(path)!r}")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            yield z
+    except GeoTrackError:
+        raise
+    except _DAMAGED as err:
+        detail = " ".join(f"{type(err).__name__}: {err}".split())
+        raise GeoTrackError(
+            f"{path} is damaged or not a sequence file ({detail}): write it again"
+        ) from err
+
+
+def _metadata(z, path: Path) -> dict:
+    meta = json.loads(bytes(z["meta"]).decode("utf-8"))
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise GeoTrackError(
+            f"{path} has sequence format {meta.get('format_version')!r}; "
+            f"this code reads {FORMAT_VERSION}: render it again"
+        )
+    return meta
+
+
+def read_metadata(path) -> dict:
+    """The JSON document of a sequence file (:meth:`Sequence.metadata`), of any format
+    version, without reading its arrays; GeoTrackError as :meth:`Sequence.load`."""
+    path = Path(path)
+    with _reading(path) as z:
+        meta = json.loads(bytes(z["meta"]).decode("utf-8"))
+        if not isinstance(meta, dict):
+            raise TypeError(f"meta is a JSON {type(meta).__name__}, not an object")
+        return meta
+
+
 def atomic_write(path: Path, write) -> None:
-    """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it over."""
+    """Call ``write(fileobj)`` on a temporary file beside ``path``, then rename it over.
+
+    The file gets the mode a plain ``open`` would give (0666 less the umask: 0644 under
+    the usual 022). The temporary file, ``.<name>.<pid>@<host>.<random>.tmp``, is removed
+    on any exception, KeyboardInterrupt included; one a killed process leaves is found by
+    :func:`stale_temporary_files`.
+    """
     path = Path(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as err:
-        raise GeoTrackError(
-            f"cannot write to directory {str(path.parent)!r} ({err.strerror}); "
-            f"choose a writable output directory"
-        ) from err
+        raise _unwritable(path, err) from err
+    # The name is chosen before the file exists, so an interrupt that lands just after
+    # the file is created (before its descriptor is returned) still finds it to remove.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}@{_HOST}.{secrets.token_hex(8)}.tmp")
     try:
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_BINARY, 0o600)
+        except OSError as err:
+            raise _unwritable(path, err) from err
         with os.fdopen(fd, "wb") as f:
             write(f)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; results are for everyone to read
+        os.chmod(tmp, _file_mode())
         os.replace(tmp, path)
     except BaseException:
-        if os.path.exists(tmp):
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+_O_BINARY = getattr(os, "O_BINARY", 0)
+
+
+def _unwritable(path: Path, err: OSError) -> GeoTrackError:
+    return GeoTrackError(
+        f"cannot write to directory {str(path.parent)!r} ({err.strerror}); "
+        f"choose a writable output directory"
+    )
+
+
+def _file_mode() -> int:
+    """0o666 without the process's umask bits."""
+    try:  # Linux >= 4.7 shows the umask without changing it
+        with open("/proc/self/status", encoding="ascii") as f:
+            umask = next(int(line.split()[1], 8) for line in f if line.startswith("Umask:"))
+    except (OSError, StopIteration, ValueError, IndexError):
+        umask = os.umask(0o022)
+        os.umask(umask)
+    return 0o666 & ~umask
+
+
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname().split(".")[0]) or "host"
+_TEMP = re.compile(r"^\..+\.tmp$")
+_WRITER = re.compile(r"\.(?P<pid>\d+)@(?P<host>[A-Za-z0-9-]+)\.[0-9a-f]+\.tmp$")
+STALE_AFTER_S = 3600.0
+
+
+def stale_temporary_files(directory, *, max_age_s: float = STALE_AFTER_S) -> list[Path]:
+    """Temporary files of :func:`atomic_write` in ``directory`` that no writer will finish:
+    the writer (named in the file name) is a dead process on this host, or the file has
+    not changed for ``max_age_s`` seconds (an hour by default; a 500 MB render is written
+    in well under a minute), which also covers files of other hosts and older names."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return []
+    now = time.time()
+    stale = []
+    for path in sorted(directory.iterdir()):
+        if not _TEMP.match(path.name):
+            continue
+        writer = _WRITER.search(path.name)
+        try:
+            old = now - path.stat().st_mtime > max_age_s
+        except FileNotFoundError:  # renamed into place or removed meanwhile
+            continue
+        dead = (
+            writer is not None
+            and writer["host"] == _HOST
+            and not _process_alive(int(writer["pid"]))
+        )
+        if old or dead:
+            stale.append(path)
+    return stale
+
+
+def _process_alive(pid: int) -> bool:
+    if os.name != "posix":  # os.kill(pid, 0) would terminate the process on Windows
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # EPERM: alive, another user's
+        return True
+    return True
