@@ -61,6 +61,11 @@ class BodyModel:
         self.joint_names = _names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
         self.body_names = _names(model, mujoco.mjtObj.mjOBJ_BODY, model.nbody, start=1)
         self.site_names = _names(model, mujoco.mjtObj.mjOBJ_SITE, model.nsite)
+        if model.njnt == 0:
+            raise GeoTrackError(
+                "the body model has no joints (nq = 0): nothing to track. Give the tracked "
+                "body a <freejoint/> (6-DOF root) and/or hinge, slide or ball joints."
+            )
         if tracked_joints is None:
             tracked = tuple(self.joint_names)
         else:
@@ -73,7 +78,19 @@ class BodyModel:
                     f"tracked_joints: unknown joint name(s) {unknown}; "
                     f"valid joints are {self.joint_names}"
                 )
+            if not tracked:
+                raise GeoTrackError(
+                    f"tracked_joints is empty: nothing to track. Name at least one of "
+                    f"{self.joint_names}, or pass None to track every joint."
+                )
         self.tracked_joints = tracked
+        # qpos slices (start, name) of the quaternions: free joints (after x, y, z), balls.
+        self._quats = [
+            (int(model.jnt_qposadr[j]) + (3 if t == mujoco.mjtJoint.mjJNT_FREE else 0), name)
+            for j, name in enumerate(self.joint_names)
+            if (t := mujoco.mjtJoint(int(model.jnt_type[j])))
+            in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL)
+        ]
         dofs = []
         for name in tracked:
             j = model.joint(name)
@@ -126,7 +143,13 @@ class BodyModel:
 
     # -- validation -------------------------------------------------------------------
     def check_qpos(self, qpos, name: str = "qpos") -> np.ndarray:
-        """``qpos`` as a float array of shape (nq,); raises GeoTrackError otherwise."""
+        """``qpos`` as a float array of shape (nq,); raises GeoTrackError otherwise.
+
+        The quaternions (w, x, y, z) of free and ball joints are returned normalised, as
+        MuJoCo's kinematics use them (a unit quaternion is returned unchanged, bit for
+        bit); one of zero length is no rotation at all and raises GeoTrackError naming the
+        joint.
+        """
         q = np.asarray(qpos, dtype=float)
         if q.shape != (self.nq,):
             raise GeoTrackError(
@@ -135,6 +158,17 @@ class BodyModel:
             )
         if not np.all(np.isfinite(q)):
             raise GeoTrackError(f"{name} must be finite; found NaN or inf")
+        for start, joint in self._quats:
+            norm = float(np.linalg.norm(q[start : start + 4]))
+            if norm < 1e-9:
+                raise GeoTrackError(
+                    f"{name}: joint {joint!r} has a zero quaternion "
+                    f"{q[start : start + 4].tolist()} (w, x, y, z, qpos[{start}:{start + 4}]); "
+                    f"a rotation needs a non-zero one, e.g. [1, 0, 0, 0] for none"
+                )
+            if abs(norm - 1.0) > 1e-12:
+                q = q.copy()  # never the caller's array
+                q[start : start + 4] /= norm
         return q
 
     def site_ids(self, sites: Sequence[str]) -> np.ndarray:

@@ -34,6 +34,7 @@ __all__ = [
     "Curve",
     "FixedPoint",
     "SiteConstraint",
+    "MAX_WEIGHT",
     "locus_to_dict",
     "locus_from_dict",
 ]
@@ -213,10 +214,30 @@ class Curve:
 
     ``distance`` is ``sqrt(d_a² + d_b²)``, exact when the surfaces meet at right angles
     (the door's cylinder and horizontal plane).
+
+    The surfaces must cross: where they only touch, or coincide, their two rows are the
+    same row and the "curve" is a surface (the same plane twice tracked with 5x the error
+    of the true curve). This is checked at construction for every pair of planes,
+    spheres and cylinders except two cylinders with skew axes; an ImplicitSurface or a
+    user's own surface is only checked not to be the other surface itself.
     """
 
     a: Surface
     b: Surface
+
+    def __post_init__(self):
+        for name, surface in (("a", self.a), ("b", self.b)):
+            if not isinstance(surface, Surface):
+                raise GeoTrackError(
+                    f"Curve {name} must be a surface (Plane, Sphere, Cylinder or "
+                    f"ImplicitSurface); got {type(surface).__name__}"
+                )
+        problem = _crossing_problem(self.a, self.b)
+        if problem:
+            raise GeoTrackError(
+                f"Curve: the surfaces must cross in a curve, but {problem}. Constrain the "
+                f"site to one surface instead, or give two surfaces that cross."
+            )
 
     def linear_rows(self, points):
         rows = [_SurfaceRows.linear_rows(s, points) for s in (self.a, self.b)]
@@ -224,6 +245,61 @@ class Curve:
 
     def distance(self, points):
         return np.hypot(self.a.signed_distance(points), self.b.signed_distance(points))
+
+
+_PARALLEL_SIN = 1e-9  # |n_a x n_b| (or of axes) below which two directions are parallel
+_TOUCH_M = 1e-9  # a gap or overlap under a nanometre is touching
+
+
+def _crossing_problem(a, b) -> str | None:
+    """Why surfaces ``a`` and ``b`` do not cross in a curve, or None (also when the pair
+    has no cheap test)."""
+    if a is b:
+        return "a and b are the same surface object"
+    kinds = (Plane, Sphere, Cylinder)
+    if not (isinstance(a, kinds) and isinstance(b, kinds)):
+        return None
+    order = {Plane: 0, Sphere: 1, Cylinder: 2}
+    a, b = sorted((a, b), key=lambda s: order[type(s)])
+    if isinstance(a, Plane) and isinstance(b, Plane):
+        if np.linalg.norm(np.cross(a.normal, b.normal)) >= _PARALLEL_SIN:
+            return None
+        gap = abs(a.offset - np.sign(a.normal @ b.normal) * b.offset)
+        if gap < _TOUCH_M:
+            return f"they are the same plane (normal {a.normal.tolist()}, offset {a.offset:g})"
+        return f"the planes are parallel, {gap:g} m apart, and never meet"
+    if isinstance(a, Plane) and isinstance(b, Sphere):
+        gap = abs(a.signed_distance(b.center)[0]) - b.radius
+        return None if gap < -_TOUCH_M else _misses("the plane", "the sphere", gap)
+    if isinstance(a, Plane) and isinstance(b, Cylinder):
+        if abs(a.normal @ b.axis) >= _PARALLEL_SIN:
+            return None  # an ellipse (a circle when the plane is normal to the axis)
+        gap = abs(a.signed_distance(b.point)[0]) - b.radius
+        return None if gap < -_TOUCH_M else _misses("the plane", "the cylinder", gap)
+    if isinstance(a, Sphere) and isinstance(b, Sphere):
+        d = float(np.linalg.norm(a.center - b.center))
+        if d < _TOUCH_M and abs(a.radius - b.radius) < _TOUCH_M:
+            return "they are the same sphere"
+        gap = max(d - (a.radius + b.radius), abs(a.radius - b.radius) - d)
+        return None if gap < -_TOUCH_M else _misses("the spheres", "each other", gap)
+    if isinstance(a, Sphere) and isinstance(b, Cylinder):
+        h = float(b._radial(a.center[None])[1][0])  # centre to axis
+        # the sphere's points lie max(0, h - R) .. h + R from the axis
+        gap = max(b.radius - (h + a.radius), (h - a.radius) - b.radius)
+        return None if gap < -_TOUCH_M else _misses("the sphere", "the cylinder", gap)
+    if np.linalg.norm(np.cross(a.axis, b.axis)) >= _PARALLEL_SIN:
+        return None  # skew or crossing axes: no cheap test
+    d = float(a._radial(b.point[None])[1][0])  # between the parallel axes
+    if d < _TOUCH_M and abs(a.radius - b.radius) < _TOUCH_M:
+        return "they are the same cylinder"
+    gap = max(d - (a.radius + b.radius), abs(a.radius - b.radius) - d)
+    return None if gap < -_TOUCH_M else _misses("the cylinders", "each other", gap)
+
+
+def _misses(first: str, second: str, gap_m: float) -> str:
+    if gap_m <= _TOUCH_M:
+        return f"{first} only touch{'' if first.endswith('s') else 'es'} {second}"
+    return f"{first} miss{'' if first.endswith('s') else 'es'} {second} by {gap_m:g} m"
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,12 +319,21 @@ class FixedPoint:
         return np.linalg.norm(_as_points(points, "points") - self.point, axis=1)
 
 
+# Largest constraint weight. On the arm test clip (tests/geotrack) weights 1e2 ... 1e7
+# tracked alike (palm error 1.46 mm, both trackers); from 1e8 every frame's solve was NaN
+# (status LOST): (w s)² against the pixel block's s² exceeds double precision. One
+# decade below the last good value.
+MAX_WEIGHT = 1e6
+
+
 @dataclass(frozen=True, eq=False)
 class SiteConstraint:
     """Constrain the MJCF site ``site`` of the body model to ``surface`` with weight ``w_i``.
 
     ``weight`` is relative to the pixel block of eq. (9) (see ``geotrack.TrackerOptions``
-    for the normalisation), so it means the same at any resolution or point count.
+    for the normalisation), so it means the same at any resolution or point count. It
+    must lie in (0, :data:`MAX_WEIGHT`]: 0 would switch the constraint off (leave it out
+    instead), and far above 1e6 the stacked solve runs out of double precision.
     """
 
     site: str
@@ -263,8 +348,14 @@ class SiteConstraint:
                 f"SiteConstraint surface must be a Plane, Sphere, Cylinder, ImplicitSurface, "
                 f"Curve or FixedPoint; got {type(self.surface).__name__}"
             )
-        if not (np.isfinite(self.weight) and self.weight >= 0):
-            raise GeoTrackError(f"SiteConstraint weight must be >= 0; got {self.weight!r}")
+        w = self.weight
+        if isinstance(w, bool) or not isinstance(w, int | float | np.integer | np.floating):
+            raise GeoTrackError(f"SiteConstraint weight must be a number; got {w!r}")
+        if not (np.isfinite(w) and 0 < w <= MAX_WEIGHT):
+            raise GeoTrackError(
+                f"SiteConstraint weight must be > 0 and <= {MAX_WEIGHT:g} (relative to the "
+                f"pixel block; 1 is the default, 0.01-1e4 the range studied); got {w!r}"
+            )
 
     def to_dict(self) -> dict:
         return {"site": self.site, "surface": locus_to_dict(self.surface), "weight": self.weight}

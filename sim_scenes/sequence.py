@@ -15,10 +15,7 @@ import os
 import re
 import secrets
 import socket
-import struct
 import time
-import zipfile
-import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -194,34 +191,26 @@ class Sequence:
 
 _ARRAYS = ("frames", "qpos", "depth", "segmentation")
 
-# What reading a damaged or foreign file raises: zipfile and zlib on a bad header, CRC or
-# stream; numpy on a bad .npy header (ValueError) or an empty file (EOFError); KeyError /
-# TypeError / AttributeError on a meta document that is not a sequence's.
-_DAMAGED = (
-    zipfile.BadZipFile,
-    zlib.error,
-    struct.error,
-    EOFError,
-    OSError,
-    ValueError,
-    KeyError,
-    TypeError,
-    AttributeError,
-    NotImplementedError,
-)
-
-
 @contextlib.contextmanager
 def _reading(path: Path) -> Iterator[np.lib.npyio.NpzFile]:
     """Open a sequence file; any failure while the block reads it is a GeoTrackError."""
     if not path.is_file():
         raise GeoTrackError(f"no sequence file at {str(path)!r}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
+    try:  # our own file object: np.load leaves its own open when a zip header is bad
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+            unknown = set(z.files) - {*_ARRAYS, "meta"}
+            if unknown:  # e.g. a flipped bit in a name: "depth" would read as missing
+                raise KeyError(f"unknown members {sorted(unknown)}")
             yield z
     except GeoTrackError:
         raise
-    except _DAMAGED as err:
+    except Exception as err:
+        # A damaged or foreign file raises whatever the layer that trips over it raises:
+        # zipfile (BadZipFile on a bad CRC-32 or header, RuntimeError "encrypted" or
+        # NotImplementedError for a flipped flag bit), zlib.error, numpy on a bad .npy
+        # header (ValueError, SyntaxError, tokenize.TokenError, MemoryError for a flipped
+        # shape) or an empty file (EOFError), KeyError / TypeError on a meta document that
+        # is not a sequence's. The message keeps the type, so a bug would still show.
         detail = " ".join(f"{type(err).__name__}: {err}".split())
         raise GeoTrackError(
             f"{path} is damaged or not a sequence file ({detail}): write it again"

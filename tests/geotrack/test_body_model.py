@@ -117,3 +117,55 @@ def test_bad_inputs_raise_clear_errors(arm):
 
 def test_free_xml_compiles_standalone():
     assert geotrack.BodyModel.from_xml(FREE_XML).model.nbody == 4
+
+
+@pytest.mark.parametrize(
+    "xml",
+    [
+        "<mujoco><worldbody/></mujoco>",
+        '<mujoco><worldbody><body><geom size="0.1"/></body></worldbody></mujoco>',
+    ],
+    ids=["empty", "no-joints"],
+)
+def test_a_model_without_joints_is_refused_at_load(xml):
+    # before: accepted (nq = 0), then "covers no pixels" from track
+    with pytest.raises(geotrack.GeoTrackError, match=r"no joints \(nq = 0\): nothing to track"):
+        geotrack.BodyModel.from_xml(xml)
+
+
+@pytest.mark.parametrize("tracked", [[], ()])
+def test_an_empty_tracked_joints_list_is_refused(tracked):
+    # before: accepted, nothing moved, status OK
+    with pytest.raises(geotrack.GeoTrackError, match="tracked_joints is empty.*shoulder_yaw"):
+        geotrack.BodyModel.from_xml(ARM_XML, tracked_joints=tracked)
+
+
+@pytest.mark.parametrize(("joint", "start"), [("root", 3), ("hip", 7)])
+def test_a_zero_quaternion_is_refused_naming_the_joint(free_body, joint, start):
+    q = _free_q0(free_body)
+    q[start : start + 4] = 0.0
+    with pytest.raises(geotrack.GeoTrackError, match=rf"q0: joint '{joint}' has a zero quat"):
+        free_body.check_qpos(q, "q0")
+
+
+def test_a_non_unit_quaternion_is_normalised_and_a_unit_one_kept_bit_for_bit(free_body):
+    q = _free_q0(free_body)
+    np.testing.assert_array_equal(free_body.check_qpos(q), q)
+    scaled = q.copy()
+    scaled[3:7] *= 3.0
+    scaled[7:11] *= 0.5
+    got = free_body.check_qpos(scaled)
+    np.testing.assert_allclose(got, q, atol=1e-15)
+    assert scaled[3] == 3.0 * q[3]  # the caller's array is left alone
+    np.testing.assert_allclose(  # what MuJoCo's kinematics made of it anyway
+        free_body.body_positions(scaled), free_body.body_positions(q), atol=1e-12
+    )
+
+
+def test_a_zero_quaternion_q0_stops_track_before_any_frame(free_body):
+    q = _free_q0(free_body)
+    q[3:7] = 0.0
+    K = np.array([[50.0, 0, 15.5], [0, 50, 11.5], [0, 0, 1]])
+    cam = geotrack.Camera(K, np.eye(3), [0, 0, 3.0], 32, 24)
+    with pytest.raises(geotrack.GeoTrackError, match="joint 'root' has a zero quaternion"):
+        geotrack.track(np.zeros((2, 24, 32, 3), np.uint8), cam, free_body, q)
