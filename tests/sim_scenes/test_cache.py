@@ -286,21 +286,21 @@ def test_sigterm_during_the_cli_s_cache_save(tmp_path):
     assert not (tmp_path / "out" / "ski.npz").exists()
 
 
-def test_the_cli_renders_a_damaged_cache_file_again(tmp_path):
+def test_the_cli_renders_a_damaged_cache_file_again(tmp_path, small_entry):
     """Subprocess: a truncated cache file costs one warning line and a render, never a
     traceback (before: BadZipFile traceback on every run until the file was deleted)."""
+    relative, data, _ = small_entry
     cache = tmp_path / "cache"
-    argv = [sys.executable, "-m", "sim_scenes", "render", "ski", "--frames", "2"]
-    argv += ["--width", "64", "--height", "48", "--out", str(tmp_path / "out")]
-    first = subprocess.run(argv, env=_env(cache), capture_output=True, text=True, check=False)
-    assert first.returncode == 0, first.stderr
-    (path,) = (cache / "sequences").glob("*.npz")
-    _damage(path, "truncated")
-    again = subprocess.run(argv, env=_env(cache), capture_output=True, text=True, check=False)
-    assert again.returncode == 0, again.stderr
-    warnings = [line for line in again.stderr.splitlines() if "re-rendering" in line]
+    path = cache / relative  # the key is the same in every process
+    path.parent.mkdir(parents=True)
+    path.write_bytes(data[: len(data) // 2])
+    argv = [sys.executable, "-m", "sim_scenes", "render", "ski", "--frames", "2", "--seed"]
+    argv += ["11", "--width", "64", "--height", "48", "--out", str(tmp_path / "out")]
+    proc = subprocess.run(argv, env=_env(cache), capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    warnings = [line for line in proc.stderr.splitlines() if "re-rendering" in line]
     assert len(warnings) == 1 and "is damaged or not a sequence file" in warnings[0]
-    assert "Traceback" not in again.stderr
+    assert "Traceback" not in proc.stderr
     assert sim_scenes.Sequence.load(path).n_frames == 2
 
 
