@@ -1,5 +1,4 @@
-"""Command line: ``python -m sim_scenes list``, ``python -m sim_scenes render NAME --out DIR``
-and ``python -m sim_scenes cache list|clear``.
+"""Command line: ``python -m sim_scenes list`` and ``python -m sim_scenes render NAME --out DIR``.
 
 ``render`` writes DIR/NAME.mp4 (watchable video), DIR/ground_truth.csv (frame, qpos by joint,
 constrained-site positions), DIR/camera.json (K, R, t, width, height) and DIR/NAME.npz

@@ -300,7 +300,9 @@ def _file_mode() -> int:
     return 0o666 & ~umask
 
 
-_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname().split(".")[0]) or "host"
+# The whole host name (dots made dashes): hosts sharing a cache on a network file system
+# must not take each other's live writers for dead ones of their own.
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname()) or "host"
 _TEMP = re.compile(r"^\..+\.tmp$")
 _WRITER = re.compile(r"\.(?P<pid>\d+)@(?P<host>[A-Za-z0-9-]+)\.[0-9a-f]+\.tmp$")
 STALE_AFTER_S = 3600.0
