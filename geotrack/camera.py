@@ -135,7 +135,7 @@ class Camera:
         """The camera of an MJCF ``<camera>`` after ``mj_kinematics``/``mj_forward``.
 
         ``f = 0.5 H / tan(fovy / 2)`` with fovy vertical; MuJoCo cameras look along −z with
-        y up, so ``R = diag(1, -1, -1) @ cam_xmat.T`` (FINDINGS.md, checked against
+        y up, so ``R = diag(1, -1, -1) @ cam_xmat.T`` (docs/facts.md, checked against
         segmentation to a few pixels of 76,800).
         """
         cam = data.camera(camera)

@@ -11,7 +11,7 @@ Robust loss
     hand for some frames) pull the fit far less than in plain least squares.
     ``f_scale`` is ``f`` in **metres**: the residual size up to which points count as
     inliers. The default 0.01 m (10 mm) is above the tracking noise of a holding tracker
-    (FINDINGS.md: 1–20 mm) and well below a lost frame's error (≥ 0.1 m).
+    (docs/facts.md: 1–20 mm) and well below a lost frame's error (≥ 0.1 m).
     soft-L1 does not *reject* outliers, it caps their pull at about ``f_scale`` each. Where
     the fit has a poorly conditioned direction (a cylinder or circle seen over a partial
     arc) many scattered gross outliers still bias it by centimetres; ``loss="cauchy"``

@@ -12,7 +12,7 @@ Weight normalisation: ``s = ‖diag(√ρ) A‖_F``, the Frobenius norm of the w
 block (= RMS pixel-row norm × √n_pixels). ``AᵀA`` grows like the number of model pixels and
 ``s²`` with it, so a weight means the same at any resolution, pyramid level or point count.
 ``w = 1`` makes one metre of constraint violation cost as much as the whole pixel block's
-scale; in the FINDINGS prototype (3,500 pixels, s ≈ 140) that is an absolute weight ≈ 140
+scale; in the prototype of docs/facts.md (3,500 pixels, s ≈ 140) that is an absolute weight ≈ 140
 there, where w_abs ≈ 100 held the palm < 1 mm — so w ≈ 0.5–1 is the useful range.
 
 Damping (Tikhonov / Levenberg): ``μ = damping · tr(AᵀρA + s² CᵀC) / n``, the trace of the

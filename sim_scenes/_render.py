@@ -124,7 +124,7 @@ def add_camera(root: ET.Element, camera: Camera) -> ET.Element:
 def set_lighting(model: mujoco.MjModel, shading: bool) -> None:
     """Default light (ambient 0.6 + the scene's lights) or, without shading, pure albedo.
 
-    Pure albedo (FINDINGS.md): headlight ambient 1, diffuse 0, specular 0, every light off,
+    Pure albedo (docs/facts.md): headlight ambient 1, diffuse 0, specular 0, every light off,
     no specular or reflectance, no shadow map; then brightness constancy holds exactly.
     """
     hl = model.vis.headlight

@@ -78,7 +78,7 @@ def set_noise_length(root: ET.Element, metres: float) -> ET.Element:
     """Set every body material's noise correlation length, metres (in place; returns root).
 
     For a camera seeing the body at ``s`` px/m, ``metres = c / s`` gives an image
-    correlation length of ``c`` px (FINDINGS.md: 1.5-3.5 px tracks best).
+    correlation length of ``c`` px (docs/facts.md: 1.5-3.5 px tracks best).
     """
     if not (metres > 0):
         raise GeoTrackError(f"noise length must be > 0 metres; got {metres!r}")

@@ -176,7 +176,7 @@ _RIGHT_ARM_GEOMS = frozenset({"upper_arm_r", "lower_arm_r", "hand_r"})
 _IK_TOL = 1e-7
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
-_TEXTURE_PX = 2.5  # image correlation length of the noise at 640x480 (FINDINGS: 1.5-3.5)
+_TEXTURE_PX = 2.5  # image correlation length of the noise at 640x480 (docs/facts.md: 1.5-3.5)
 _REFERENCE_HEIGHT = 480
 
 

@@ -8,7 +8,7 @@
   sim_scenes.door edits this tree in code: hinge position, door width, handle placement,
   texture scale. The knob centre is the door's "handle" site: the person's grip_r site is
   put exactly on it in every frame.
-  Every surface carries high-contrast random-noise texture (FINDINGS.md: std >= 30/255,
+  Every surface carries high-contrast random-noise texture (docs/facts.md: std >= 30/255,
   1.5-3.5 px correlation length) so it is trackable and gives the tracker real background.
 -->
 <mujoco model="door_scene">

@@ -60,7 +60,7 @@ class FitOptions:
         Loss on each point's 2D residual (IRLS from the second iteration).
     huber_px : float
         Huber threshold δ, pixels: fit errors above it count linearly. 1 px is above DIS's
-        and Farneback's error on textured surfaces (FINDINGS.md: 0.03–0.15 px on an exact
+        and Farneback's error on textured surfaces (docs/facts.md: 0.03–0.15 px on an exact
         pair) and below a wrong-surface flow vector at a silhouette.
     damping : float
         Relative Tikhonov damping of :func:`geotrack.fusion.solve_stacked`.

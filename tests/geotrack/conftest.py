@@ -1,7 +1,7 @@
 """A small textured test scene made with plain MuJoCo (independent of sim_scenes).
 
 ARM_XML: a 5-DOF arm on a fixed base (shoulder yaw/pitch, elbow, wrist pitch/roll) with a
-high-contrast noise texture under pure-albedo lighting (FINDINGS.md: ambient headlight, no
+high-contrast noise texture under pure-albedo lighting (docs/facts.md: ambient headlight, no
 diffuse/specular, no shadows), so brightness constancy holds exactly. A "palm" site sits on
 the hand. FREE_XML: a free root with hinge, slide and ball joints for Jacobian checks.
 """

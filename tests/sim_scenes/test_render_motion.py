@@ -49,7 +49,7 @@ def test_segmentation_depth_and_albedo():
     assert seq.segmentation[0, cy, cx] == model.body("block").id
     assert seq.segmentation[0, H - 1, cx] == -1  # the floor belongs to the world body
     assert np.isinf(seq.depth[0, 0, 0]) and seq.segmentation[0, 0, 0] == -1  # background
-    # The +x face is at x = 0.2, the camera at x = 2.2: z-depth 2.0 m. FINDINGS measured a
+    # The +x face is at x = 0.2, the camera at x = 2.2: z-depth 2.0 m. docs/facts.md gives a
     # 0.2 mm median depth error against mj_ray; 1 mm bound.
     assert abs(seq.depth[0, cy, cx] - 2.0) < 1e-3
     # Pure albedo: ambient 1, no diffuse or specular light -> the rgba itself.

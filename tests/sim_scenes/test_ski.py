@@ -153,7 +153,7 @@ def test_skier_fully_in_view(ski_full):
 
 
 def test_texture_contrast_inside_body_parts(ski_image):
-    """High-contrast noise (FINDINGS: grey std >= 30/255 tracks well) inside every part."""
+    """High-contrast noise (docs/facts.md: grey std >= 30/255 tracks well) inside every part."""
     seq = ski_image
     model = _model(seq)
     kernel = np.ones((3, 3), np.uint8)
