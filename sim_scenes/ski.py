@@ -89,7 +89,7 @@ _ANKLE = 0.85
 _G = 9.81
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
-# Target image correlation length of the body noise at 640x480 (FINDINGS: 1.5-3.5 px tracks
+# Target image correlation length of the body noise at 640x480 (docs/facts.md: 1.5-3.5 px tracks
 # best), set through NOISE_LENGTH_PER_REPEAT; measured per part at 640x480, seed 0: 1.1-3.9
 # px, mean 2.2 (thin capsules and the skis at grazing angles come out finer).
 _TEXTURE_PX = 3.0
