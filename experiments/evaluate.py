@@ -12,6 +12,7 @@ import pandas as pd
 
 from experiments import metrics as M
 from experiments.methods import MethodOutput, site_groups, true_locus
+from geotrack.io import joint_spec, pose_trajectory
 from geotrack.surfaces import Curve, FixedPoint
 
 __all__ = [
@@ -31,57 +32,6 @@ __all__ = [
 #: Default lost-track threshold on MPJPE, mm: an error beyond a typical limb radius
 #: (50 mm) twice over means the model no longer overlaps its image.
 LOST_MPJPE_MM = 100.0
-
-_KINDS = {
-    mujoco.mjtJoint.mjJNT_FREE: "free",
-    mujoco.mjtJoint.mjJNT_BALL: "ball",
-    mujoco.mjtJoint.mjJNT_SLIDE: "slide",
-    mujoco.mjtJoint.mjJNT_HINGE: "hinge",
-}
-
-
-def joint_spec(model, joints=None) -> list[tuple[str, str, int]]:
-    """(name, kind, qposadr) of ``joints`` (default: the tracked ones) of a BodyModel."""
-    names = model.tracked_joints if joints is None else joints
-    out = []
-    for name in names:
-        j = model.model.joint(name)
-        out.append((name, _KINDS[mujoco.mjtJoint(int(j.type[0]))], int(j.qposadr[0])))
-    return out
-
-
-def pose_trajectory(model, qpos, sites=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Body poses and site positions along a trajectory, world frame.
-
-    Parameters
-    ----------
-    model : geotrack.BodyModel
-    qpos : ndarray of shape (T, nq)
-    sites : sequence of str
-        Site names of the body model.
-
-    Returns
-    -------
-    positions : ndarray of shape (T, n_bodies, 3)
-        Body frame origins (joint centres), metres, in the order of ``body_names``.
-    rotations : ndarray of shape (T, n_bodies, 3, 3)
-        Body-to-world rotation matrices.
-    site_positions : ndarray of shape (T, len(sites), 3)
-        Metres. A frame whose qpos is not finite (a method that failed there) is NaN in all
-        three.
-    """
-    q = np.asarray(qpos, dtype=float)
-    n_b, sites = len(model.body_names), list(sites)
-    pos = np.full((len(q), n_b, 3), np.nan)
-    rot = np.full((len(q), n_b, 3, 3), np.nan)
-    site_pos = np.full((len(q), len(sites), 3), np.nan)
-    for t in np.flatnonzero(np.all(np.isfinite(q), axis=1)):
-        xpos, xmat = model.body_poses(q[t])
-        pos[t], rot[t] = xpos[1:], xmat[1:]  # body 0 is the world
-        if sites:
-            site_pos[t] = model.site_positions(q[t], sites)
-    return pos, rot, site_pos
-
 
 def body_trajectory(model, qpos) -> np.ndarray:
     """Joint centres (T, n_bodies, 3), metres, world frame (see :func:`pose_trajectory`)."""

@@ -1,69 +1,15 @@
 """Atomic result files: every writer goes to a temporary file in the target directory and
 ``os.replace``-s it into place, so a reader never sees a half-written file and a crash
-leaves the previous version intact."""
+leaves the previous version intact. The writers live in :mod:`geotrack.io` (the command
+line uses them too); this module adds figures."""
 
 from __future__ import annotations
 
-import contextlib
-import json
-import os
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
+from geotrack.io import atomic_path, write_csv, write_json, write_text
 
 __all__ = ["atomic_path", "write_text", "write_json", "write_csv", "save_figure"]
-
-
-@contextlib.contextmanager
-def atomic_path(path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it replaces ``path``.
-
-    The temporary file keeps ``path``'s suffix so format-sniffing writers (matplotlib)
-    see the right extension. On an exception it is removed and ``path`` is untouched.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
-def write_text(path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-    return Path(path)
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
-
-
-def write_json(path, obj) -> Path:
-    """Write ``obj`` as indented JSON (numpy scalars/arrays converted) atomically."""
-    return write_text(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
-
-
-def write_csv(path, frame, **kwargs) -> Path:
-    """Write a pandas DataFrame to CSV atomically (``index=False`` unless given)."""
-    kwargs.setdefault("index", False)
-    with atomic_path(path) as tmp:
-        frame.to_csv(tmp, **kwargs)
-    return Path(path)
 
 
 def save_figure(fig, path, **kwargs) -> Path:

@@ -10,7 +10,9 @@ updated with ``mj_integratePos`` rather than by adding to quaternions.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,6 +27,17 @@ _DOFS = {
     mujoco.mjtJoint.mjJNT_SLIDE: 1,
     mujoco.mjtJoint.mjJNT_HINGE: 1,
 }
+
+
+def _one_line(exc: Exception) -> str:
+    """MuJoCo's multi-line compiler message on one line."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+
+
+def _missing_file(exc: Exception) -> str | None:
+    """The file named by MuJoCo's "Error opening file '...'" message, if that is the error."""
+    m = re.search(r"[Ee]rror opening file '([^']*)'", str(exc))
+    return m.group(1) if m else None
 
 
 def _names(model, obj, count, start=0) -> list[str]:
@@ -109,19 +122,83 @@ class BodyModel:
         Parameters
         ----------
         xml : str
-            MJCF text of the body model (no external assets needed).
+            MJCF text of the body model. Meshes, textures and ``<include>`` files cannot be
+            found from a string: load a model that has them with :meth:`from_file`.
         tracked_joints : sequence of str, optional
             Joints to estimate; default all. Others are held at their initial values.
         """
         if not isinstance(xml, str) or "<mujoco" not in xml:
             raise GeoTrackError(
                 f"xml must be MJCF text starting with <mujoco>; got {type(xml).__name__} "
-                f"{str(xml)[:60]!r}. Pass the file's contents, not its path."
+                f"{str(xml)[:60]!r}. For a file on disk use BodyModel.from_file(path)."
             )
         try:
             model = mujoco.MjModel.from_xml_string(xml)
         except ValueError as exc:
-            raise GeoTrackError(f"xml is not a valid MJCF model: {exc}") from exc
+            missing = _missing_file(exc)
+            if missing is not None:
+                raise GeoTrackError(
+                    f"xml refers to the file {missing!r}, which cannot be found from a string; "
+                    "load the model with BodyModel.from_file(path) so that meshes, textures "
+                    "and includes resolve relative to it"
+                ) from exc
+            raise GeoTrackError(f"xml is not a valid MJCF model: {_one_line(exc)}") from exc
+        return cls(model, tracked_joints=tracked_joints)
+
+    @classmethod
+    def from_file(cls, path, *, tracked_joints: Sequence[str] | None = None) -> BodyModel:
+        """Compile an MJCF file, resolving its meshes, textures and ``<include>`` files
+        relative to it as MuJoCo does (``MjModel.from_xml_path``; a ``<compiler meshdir>``
+        or ``texturedir`` is relative to the file too).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The MJCF file of the body model.
+        tracked_joints : sequence of str, optional
+            Joints to estimate; default all. Others are held at their initial values.
+
+        Raises
+        ------
+        GeoTrackError
+            One line naming the file and the problem; a missing asset or include is named
+            by its full path.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise GeoTrackError(
+                f"model file {str(path)!r} does not exist; pass the path of an MJCF (.xml) file"
+            )
+        try:
+            model = mujoco.MjModel.from_xml_path(str(path))
+        except ValueError as exc:
+            missing = _missing_file(exc)
+            if missing is not None:
+                asset = Path(missing)
+                if not asset.is_absolute():
+                    asset = path.parent / asset
+                raise GeoTrackError(
+                    f"{path}: missing asset {str(asset)!r} (meshes, textures and includes are "
+                    "found relative to the model file); put the file there or fix its "
+                    "file= (or <compiler meshdir/texturedir>) attribute"
+                ) from exc
+            raise GeoTrackError(f"{path}: not a valid MJCF model: {_one_line(exc)}") from exc
+        return cls(model, tracked_joints=tracked_joints)
+
+    @classmethod
+    def from_spec(cls, spec, *, tracked_joints: Sequence[str] | None = None) -> BodyModel:
+        """Compile a ``mujoco.MjSpec`` (e.g. ``mujoco.MjSpec.from_file(path)`` edited in
+        code). An already compiled ``mujoco.MjModel`` is taken by the constructor,
+        ``BodyModel(model, tracked_joints=...)``, which keeps it as the tracker's model."""
+        if not isinstance(spec, mujoco.MjSpec):
+            raise GeoTrackError(
+                f"spec must be a mujoco.MjSpec; got {type(spec).__name__}. For an MjModel use "
+                "BodyModel(model), for a file BodyModel.from_file(path)."
+            )
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise GeoTrackError(f"spec does not compile: {_one_line(exc)}") from exc
         return cls(model, tracked_joints=tracked_joints)
 
     # -- validation -------------------------------------------------------------------

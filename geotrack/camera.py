@@ -4,17 +4,33 @@ Pixel coordinates are (u, v) = (column, row) index coordinates: the centre of th
 pixel is (0, 0). A world point ``p`` is at ``x_cam = R @ p + t`` in the camera frame and at
 ``u = fx x/z + cx``, ``v = fy y/z + cy`` in the image (the paper's X = f x / z, Y = f y / z
 with the principal point added).
+
+Lens distortion: a camera may carry OpenCV distortion coefficients ``dist`` (the model of
+``cv2.projectPoints``: k1, k2, p1, p2[, k3[, k4, k5, k6[, s1..s4[, tx, ty]]]]). The tracker
+works with pinhole images only: :meth:`Camera.undistorter` resamples each frame once onto
+the pinhole camera with the same K (``cv2.initUndistortRectifyMap`` + ``cv2.remap``), and
+trackers refuse a camera whose ``dist`` is not zero.
+
+Files: :meth:`Camera.save` / :meth:`Camera.load` read and write the JSON format of
+``docs/own_data.md`` (``K``, optional ``dist``, ``R`` and ``t`` or ``rvec`` and ``tvec``,
+``width``, ``height``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
+import cv2
 import numpy as np
 
 from geotrack.errors import GeoTrackError
+from geotrack.io import json_numbers, read_json, write_json
 
-__all__ = ["Camera"]
+__all__ = ["Camera", "Undistorter"]
+
+#: Lengths of OpenCV's distortion vectors (cv2.projectPoints).
+_DIST_LENGTHS = (4, 5, 8, 12, 14)
 
 
 def _as_points(points, name: str, width: int = 3) -> np.ndarray:
@@ -40,6 +56,9 @@ class Camera:
         World-to-camera translation, metres: ``x_cam = R @ x_world + t``.
     width, height : int
         Image size in pixels.
+    dist : ndarray of shape (0,), (4,), (5,), (8,), (12,) or (14,), optional
+        OpenCV lens-distortion coefficients of the raw frames (empty: none). Track the
+        frames of a distorted camera through :meth:`undistorter`.
     """
 
     K: np.ndarray
@@ -47,6 +66,7 @@ class Camera:
     t: np.ndarray
     width: int
     height: int
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
         K = np.asarray(self.K, dtype=float)
@@ -64,6 +84,13 @@ class Camera:
             raise GeoTrackError(
                 f"Camera width and height must be positive; got {self.width}x{self.height}"
             )
+        dist = np.asarray(self.dist, dtype=float).reshape(-1)
+        if len(dist) not in (0, *_DIST_LENGTHS) or not np.all(np.isfinite(dist)):
+            raise GeoTrackError(
+                f"Camera dist must be 4, 5, 8, 12 or 14 finite OpenCV distortion coefficients "
+                f"(k1, k2, p1, p2[, k3, ...]) or empty; got {len(dist)} values {dist.tolist()}"
+            )
+        object.__setattr__(self, "dist", dist if np.any(dist) else np.zeros(0))
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)
@@ -146,19 +173,138 @@ class Camera:
         t = -R @ np.asarray(cam.xpos)
         return cls(K, R, t, width, height)
 
+    @classmethod
+    def from_opencv(cls, K, dist, rvec, tvec, width: int, height: int) -> Camera:
+        """A camera from OpenCV calibration results (``cv2.calibrateCamera``,
+        ``cv2.solvePnP``): intrinsics ``K`` (3, 3), distortion ``dist`` (None or OpenCV's
+        coefficient vector), the world-to-camera rotation as a Rodrigues vector ``rvec``
+        (3,) and translation ``tvec`` (3,), metres, and the image size in pixels."""
+        rvec = np.asarray(rvec, dtype=float).reshape(-1)
+        if rvec.shape != (3,) or not np.all(np.isfinite(rvec)):
+            raise GeoTrackError(f"rvec must be 3 finite numbers (Rodrigues); got {rvec.tolist()}")
+        R = cv2.Rodrigues(rvec)[0]
+        dist = np.zeros(0) if dist is None else dist
+        return cls(
+            np.asarray(K, float), R, np.asarray(tvec, float).reshape(-1), width, height, dist
+        )
+
+    @property
+    def distorted(self) -> bool:
+        """True when the raw frames have lens distortion (``dist`` not all zero)."""
+        return len(self.dist) > 0
+
+    def pinhole(self) -> Camera:
+        """The same camera without lens distortion (the camera of undistorted frames)."""
+        return Camera(self.K, self.R, self.t, self.width, self.height)
+
+    def undistorter(self) -> Undistorter:
+        """The map from this camera's raw frames to :meth:`pinhole` frames (computed once;
+        apply it to every frame before tracking)."""
+        return Undistorter(self)
+
+    def distort_pixels(self, pixels) -> np.ndarray:
+        """Pinhole pixels (N, 2) → where they appear in the raw (distorted) frame, (N, 2)."""
+        uv = _as_points(pixels, "pixels", width=2)
+        if not self.distorted:
+            return uv.copy()
+        x = np.column_stack([(uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy])
+        pts = np.column_stack([x, np.ones(len(x))])
+        out, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, self.dist)
+        return out.reshape(-1, 2)
+
+    def undistort_pixels(self, pixels) -> np.ndarray:
+        """Raw-frame pixels (N, 2) (e.g. clicked in the video) → pinhole pixels (N, 2)."""
+        uv = _as_points(pixels, "pixels", width=2)
+        if not self.distorted:
+            return uv.copy()
+        out = cv2.undistortPointsIter(
+            uv.reshape(-1, 1, 2),
+            self.K,
+            self.dist,
+            None,
+            self.K,
+            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9),
+        )
+        return out.reshape(-1, 2)
+
     def to_dict(self) -> dict:
-        """JSON-ready dict of K, R, t, width, height."""
-        return {
+        """JSON-ready dict of K, R, t, width, height (and dist when there is distortion)."""
+        d = {
             "K": self.K.tolist(),
             "R": self.R.tolist(),
             "t": self.t.tolist(),
             "width": self.width,
             "height": self.height,
         }
+        if self.distorted:
+            d["dist"] = self.dist.tolist()
+        return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> Camera:
-        return cls(np.array(d["K"]), np.array(d["R"]), np.array(d["t"]), d["width"], d["height"])
+    def from_dict(cls, d: dict, *, source: str = "camera") -> Camera:
+        """Inverse of :meth:`to_dict`; also takes ``rvec``/``tvec`` instead of ``R``/``t``.
+        Errors name ``source`` (the file) and the key."""
+        if not isinstance(d, dict):
+            raise GeoTrackError(
+                f"{source}: expected a JSON object with keys K, R, t, width, height; "
+                f"got {type(d).__name__}"
+            )
+        known = {"K", "dist", "R", "t", "rvec", "tvec", "width", "height"}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise GeoTrackError(
+                f"{source}: unknown key(s) {unknown}; a camera has K, dist (optional), R and t "
+                "(or rvec and tvec), width, height"
+            )
+        pose = ("R", "t") if "R" in d or "t" in d else ("rvec", "tvec")
+        for key in ("K", *pose, "width", "height"):
+            if key not in d:
+                raise GeoTrackError(
+                    f"{source}: missing key {key!r}; a camera has K (3x3), R (3x3 world->camera)"
+                    " and t (3, metres) or rvec and tvec, width and height (pixels)"
+                )
+        shapes = {"K": (3, 3), "R": (3, 3), "t": (3,), "rvec": (3,), "tvec": (3,)}
+        arrays = {}
+        for key in (*pose, "K"):
+            arrays[key] = json_numbers(d[key], source, key, shapes[key])
+        for key in ("width", "height"):
+            v = d[key]
+            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+                raise GeoTrackError(
+                    f"{source}: {key!r} must be a positive integer (pixels); got {v!r}"
+                )
+        dist = d.get("dist")
+        if dist is not None:
+            dist = json_numbers(dist, source, "dist").reshape(-1) if dist else np.zeros(0)
+            if len(dist) not in (0, *_DIST_LENGTHS):
+                raise GeoTrackError(
+                    f"{source}: 'dist' must hold 4, 5, 8, 12 or 14 OpenCV coefficients "
+                    f"(k1, k2, p1, p2[, k3, ...]); got {len(dist)}"
+                )
+        try:
+            if pose == ("R", "t"):
+                return cls(
+                    arrays["K"],
+                    arrays["R"],
+                    arrays["t"],
+                    d["width"],
+                    d["height"],
+                    np.zeros(0) if dist is None else dist,
+                )
+            return cls.from_opencv(
+                arrays["K"], dist, arrays["rvec"], arrays["tvec"], d["width"], d["height"]
+            )
+        except GeoTrackError as err:
+            raise GeoTrackError(f"{source}: {err}") from err
+
+    def save(self, path) -> Path:
+        """Write the camera as JSON (:meth:`to_dict`) to ``path`` atomically."""
+        return write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path) -> Camera:
+        """Read a camera JSON file (see the module docstring and ``docs/own_data.md``)."""
+        return cls.from_dict(read_json(path, "camera"), source=str(path))
 
     def scaled(self, factor: float) -> Camera:
         """The same camera for an image resized by ``factor`` (pyramid levels)."""
@@ -168,4 +314,53 @@ class Camera:
         K[1, 1] *= s
         K[0, 2] = (K[0, 2] + 0.5) * s - 0.5
         K[1, 2] = (K[1, 2] + 0.5) * s - 0.5
-        return Camera(K, self.R, self.t, round(self.width * s), round(self.height * s))
+        return Camera(K, self.R, self.t, round(self.width * s), round(self.height * s), self.dist)
+
+
+class Undistorter:
+    """Resample raw frames of a distorted camera onto its pinhole camera.
+
+    The lookup maps are made once (``cv2.initUndistortRectifyMap`` with the new camera
+    matrix equal to K, so the pinhole camera keeps K, R, t and the image size); each call
+    is one ``cv2.remap`` (bilinear). Pixels whose source lies outside the raw frame are
+    filled from its nearest edge.
+
+    Attributes
+    ----------
+    camera : Camera
+        The pinhole camera of the undistorted frames (track with this one).
+    source : Camera
+        The distorted camera of the raw frames.
+    """
+
+    def __init__(self, camera: Camera):
+        self.source = camera
+        self.camera = camera.pinhole()
+        self._maps = None
+        if camera.distorted:
+            m1, m2 = cv2.initUndistortRectifyMap(
+                camera.K,
+                camera.dist,
+                None,
+                camera.K,
+                (camera.width, camera.height),
+                cv2.CV_32FC1,
+            )
+            self._maps = cv2.convertMaps(m1, m2, cv2.CV_16SC2)
+
+    def __call__(self, frame) -> np.ndarray:
+        """A raw frame (H, W, 3) or (H, W) → the pinhole frame of the same shape and dtype."""
+        arr = np.asarray(frame)
+        if arr.shape[:2] != (self.source.height, self.source.width):
+            raise GeoTrackError(
+                f"the frame is {arr.shape[1]}x{arr.shape[0]} (W x H) but the camera is "
+                f"{self.source.width}x{self.source.height}"
+            )
+        if self._maps is None:
+            return arr
+        return cv2.remap(arr, *self._maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def frames(self, frames):
+        """Undistort an iterable of frames lazily (one at a time)."""
+        for frame in frames:
+            yield self(frame)

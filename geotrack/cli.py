@@ -1,0 +1,305 @@
+"""Command line: ``python -m geotrack track VIDEO --model MODEL.xml --camera camera.json
+--q0 q0.json --out DIR`` (also installed as ``geotrack``).
+
+``track`` streams the frames of VIDEO (a video file OpenCV reads, or a folder of images)
+through :class:`geotrack.Tracker` and writes, into DIR:
+
+- ``qpos.csv``: ``frame``, ``time_s``, then one column per qpos coordinate named after its
+  joint (:mod:`geotrack.io`);
+- ``tum/<body>.txt`` per body and ``tum/site_<site>.txt`` per constrained site (TUM);
+- ``diagnostics.csv``: per frame the status (OK / DEGRADED / LOST), its issue codes, the
+  brightness residual, the model points, the constraint distance, the correlation with the
+  reference and the other :class:`geotrack.FrameDiagnostics` fields;
+- ``overlay.mp4``: the frames with the model's outline and skeleton at the tracked pose
+  (green OK, orange DEGRADED, red LOST), H.264 where available;
+- ``q0.json`` (the first pose used) and ``summary.json``.
+
+The input file formats are in ``docs/own_data.md``. Everything is written into a temporary
+folder beside DIR that becomes DIR only when complete: an error or Ctrl-C leaves no
+half-written results. Errors are one line naming the file, the key and the fix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.metadata
+import logging
+import os
+import shutil
+import sys
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from geotrack import formats
+from geotrack.body_model import BodyModel
+from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
+from geotrack.io import write_csv, write_json, write_qpos_csv, write_tum
+from geotrack.pose import initial_pose
+from geotrack.tracker import Tracker, TrackerOptions, track_result
+from geotrack.video import STATUS_COLORS, Overlay, VideoWriter, open_frames
+
+__all__ = ["parser", "main", "run_track"]
+
+log = logging.getLogger("geotrack")
+
+#: A keypoint fit worse than this (RMS pixels) is reported as a warning.
+KEYPOINT_WARN_PX = 5.0
+#: Per-frame warnings printed before the rest go to diagnostics.csv only.
+MAX_FRAME_WARNINGS = 10
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="geotrack", description="Model-based 3D motion tracking with geometric constraints."
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    t = sub.add_parser(
+        "track",
+        help="track a video with a body model",
+        description="Track VIDEO with the body model; see docs/own_data.md for the files.",
+    )
+    t.add_argument("video", metavar="VIDEO", help="video file (any OpenCV reads) or image folder")
+    t.add_argument("--model", required=True, help="MJCF body model (.xml); assets relative to it")
+    t.add_argument("--camera", required=True, help="camera JSON (K, dist, R, t, width, height)")
+    t.add_argument("--q0", help='first pose JSON: {"qpos": [...]} or {"joints": {...}}')
+    t.add_argument(
+        "--q0-keypoints",
+        help='first pose from clicked points: JSON {"site or body": [u, v], ...} in frame 0 '
+        "(starts from --q0 if given)",
+    )
+    t.add_argument("--constraints", help="constraints JSON (list of {site, type, ...})")
+    t.add_argument("--options", help="TrackerOptions JSON ({preset, field: value})")
+    t.add_argument(
+        "--tracked-joints",
+        help="comma-separated joints to estimate (default: all); the others stay at q0",
+    )
+    t.add_argument("--out", required=True, help="output folder (must not exist, see --overwrite)")
+    t.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    t.add_argument("--fps", type=float, help="frame rate for timestamps (default: the video's)")
+    t.add_argument("--max-frames", type=int, help="track only the first N frames")
+    t.add_argument("--no-video", action="store_true", help="do not write overlay.mp4")
+    t.add_argument("--crf", type=int, default=18, help="H.264 quality of overlay.mp4 (18)")
+    t.add_argument("--quiet", action="store_true", help="no progress bar, errors only")
+    t.add_argument("--debug", action="store_true", help="show Python tracebacks on errors")
+    return p
+
+
+class _FrameWarnings(logging.Filter):
+    """Let the first per-frame warnings through (printed above the progress bar)."""
+
+    def __init__(self):
+        super().__init__()
+        self.count = 0
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if not str(record.msg).startswith("frame "):
+            return True
+        self.count += 1
+        if self.count == MAX_FRAME_WARNINGS + 1:
+            record.msg, record.args = "further frame warnings: see diagnostics.csv", ()
+            return True
+        return self.count <= MAX_FRAME_WARNINGS
+
+
+class _TqdmHandler(logging.Handler):
+    def emit(self, record: logging.LogRecord) -> None:
+        tqdm.write(f"geotrack: {record.levelname.lower()}: {record.getMessage()}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def _logging(quiet: bool):
+    handler = _TqdmHandler()
+    handler.addFilter(_FrameWarnings())
+    old = (log.level, log.propagate)
+    log.addHandler(handler)
+    log.setLevel(logging.ERROR if quiet else logging.WARNING)
+    log.propagate = False
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old[0])
+        log.propagate = old[1]
+
+
+def _first_pose(args, model: BodyModel, camera: Camera) -> tuple[np.ndarray, float | None]:
+    if args.q0 is None and args.q0_keypoints is None:
+        raise GeoTrackError(
+            "no first pose: pass --q0 q0.json (the pose in frame 0) or --q0-keypoints "
+            "keypoints.json (clicked points of sites/bodies in frame 0)"
+        )
+    q0 = formats.load_q0(args.q0, model) if args.q0 is not None else None
+    if args.q0_keypoints is None:
+        return q0, None
+    kp = formats.load_keypoints(args.q0_keypoints, model)
+    names = list(kp)
+    uv = camera.undistort_pixels(np.array([kp[n] for n in names]))
+    fit = initial_pose(camera.pinhole(), model, dict(zip(names, map(tuple, uv))), q0)
+    worst = max(fit.residuals_px, key=fit.residuals_px.get)
+    if not fit.success or fit.residual_px > KEYPOINT_WARN_PX:
+        log.warning(
+            "%s: the pose fits the points to %.1f px RMS (worst %r: %.1f px); check the "
+            "clicked points and the camera",
+            args.q0_keypoints,
+            fit.residual_px,
+            worst,
+            fit.residuals_px[worst],
+        )
+    return fit.qpos, fit.residual_px
+
+
+def _out_dir(args) -> tuple[Path, Path]:
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise GeoTrackError(
+            f"--out {str(out)!r} exists; choose a new folder or pass --overwrite to replace it"
+        )
+    if out.exists() and not out.is_dir():
+        raise GeoTrackError(f"--out {str(out)!r} is a file, not a folder")
+    parent = out.absolute().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
+    except OSError as err:
+        raise GeoTrackError(
+            f"--out {str(out)!r}: cannot create a folder in {str(parent)!r} ({err.strerror}); "
+            "pass a folder you can write to"
+        ) from None
+    return out, tmp
+
+
+def _replace_dir(tmp: Path, out: Path) -> None:
+    """Move the finished ``tmp`` to ``out`` (an existing ``out`` goes only once done)."""
+    os.chmod(tmp, 0o755)
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.absolute().parent))
+        os.replace(out, old / out.name)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)
+
+
+def run_track(args) -> tuple[Path, dict]:
+    """The ``track`` command with parsed ``args``; returns the output folder and the
+    summary written to its ``summary.json``."""
+    model_path = Path(args.model)
+    joints = None
+    if args.tracked_joints:
+        joints = [j.strip() for j in args.tracked_joints.split(",") if j.strip()]
+    model = BodyModel.from_file(model_path, tracked_joints=joints)
+    camera = Camera.load(args.camera)
+    source = open_frames(args.video)
+    if (source.width, source.height) != (camera.width, camera.height):
+        raise GeoTrackError(
+            f"{args.video} is {source.width}x{source.height} but {args.camera} says width "
+            f"{camera.width}, height {camera.height}; fix 'width'/'height' (and K) in the "
+            "camera file or resize the video"
+        )
+    q0, q0_residual = _first_pose(args, model, camera)
+    constraints = formats.load_constraints(args.constraints, model) if args.constraints else ()
+    options = formats.load_options(args.options) if args.options else TrackerOptions()
+    fps = args.fps or source.fps
+    if fps is None:
+        fps = 30.0
+        log.warning("%s has no frame rate; timestamps use 30 fps (pass --fps)", args.video)
+    if not (np.isfinite(fps) and fps > 0):
+        raise GeoTrackError(f"--fps must be > 0; got {fps}")
+    if args.max_frames is not None and args.max_frames < 1:
+        raise GeoTrackError(f"--max-frames must be >= 1; got {args.max_frames}")
+    out, tmp = _out_dir(args)
+    try:
+        summary = _track_into(tmp, args, model, camera, source, q0, constraints, options, fps)
+        summary["q0_keypoint_residual_px"] = q0_residual
+        write_json(tmp / "summary.json", summary)
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out, summary
+
+
+def _track_into(tmp: Path, args, model, camera, source, q0, constraints, options, fps) -> dict:
+    undistort = camera.undistorter()
+    pinhole = undistort.camera
+    sites = list(dict.fromkeys(c.site for c in constraints))
+    total = source.n_frames
+    if args.max_frames is not None:
+        total = args.max_frames if total is None else min(total, args.max_frames)
+    qs, diags = [], []
+    with contextlib.ExitStack() as stack:
+        tracker = stack.enter_context(Tracker(pinhole, model, q0, constraints, options))
+        overlay = writer = None
+        if not args.no_video:
+            overlay = stack.enter_context(Overlay(model, pinhole, sites=sites))
+            writer = stack.enter_context(VideoWriter(tmp / "overlay.mp4", fps, crf=args.crf))
+        bar = stack.enter_context(
+            tqdm(total=total, unit="frame", desc="track", disable=args.quiet, leave=False)
+        )
+        for i, raw in enumerate(source):
+            if args.max_frames is not None and i >= args.max_frames:
+                break
+            frame = undistort(raw)
+            result = tracker.step(frame)
+            qs.append(result.qpos)
+            diags.append(result.diagnostics)
+            if writer is not None:
+                status = result.status.name
+                label = f"{i}  {status}"
+                writer.write(
+                    overlay.draw(frame, result.qpos, color=STATUS_COLORS[status], label=label)
+                )
+            bar.update(1)
+    if not qs:
+        raise GeoTrackError(f"{args.video}: no frames could be read")
+    qpos = np.stack(qs)
+    result = track_result(qpos, diags)
+    write_qpos_csv(tmp / "qpos.csv", model, qpos, fps)
+    write_tum(tmp / "tum", model, qpos, fps, sites)
+    write_csv(tmp / "diagnostics.csv", formats.diagnostics_frame(diags), float_format="%.6g")
+    formats.save_q0(tmp / "q0.json", model, q0)
+    counts = Counter(d.status.name for d in diags)
+    return {
+        "frames": len(qs),
+        "fps": fps,
+        "status": result.status.name,
+        "frame_status": {k: counts.get(k, 0) for k in ("OK", "DEGRADED", "LOST")},
+        "video_codec": None if writer is None else writer.codec_used,
+        "geotrack_version": importlib.metadata.version("geotrack"),
+    }
+
+
+def main(argv=None) -> int:
+    """Entry point of ``geotrack`` / ``python -m geotrack``; returns the exit status."""
+    args = parser().parse_args(argv)
+    with _logging(getattr(args, "quiet", False)):
+        try:
+            out = run_track(args)
+        except KeyboardInterrupt:
+            print(f"geotrack: interrupted; nothing was written to {args.out}", file=sys.stderr)
+            return 130
+        except GeoTrackError as err:
+            if args.debug:
+                raise
+            print(f"geotrack: error: {err}", file=sys.stderr)
+            return 1
+        except Exception as err:  # no traceback for a command-line user unless asked
+            if args.debug:
+                raise
+            print(
+                f"geotrack: internal error: {type(err).__name__}: {err} (rerun with --debug "
+                "for the traceback)",
+                file=sys.stderr,
+            )
+            return 1
+    if not args.quiet:
+        s = out[1]
+        counts = ", ".join(f"{k} {v}" for k, v in s["frame_status"].items())
+        print(f"geotrack: tracked {s['frames']} frames ({counts}) -> {out[0]}", file=sys.stderr)
+    return 0
