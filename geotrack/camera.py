@@ -217,13 +217,13 @@ class Camera:
         uv = _as_points(pixels, "pixels", width=2)
         if not self.distorted:
             return uv.copy()
-        out = cv2.undistortPointsIter(
+        out = cv2.undistortPoints(
             uv.reshape(-1, 1, 2),
             self.K,
             self.dist,
-            None,
-            self.K,
-            (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9),
+            R=None,
+            P=self.K,
+            criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9),
         )
         return out.reshape(-1, 2)
 

@@ -17,6 +17,11 @@ __all__ = ["check_camera", "check_model", "check_frame", "check_frames", "check_
 def check_camera(camera) -> Camera:
     if not isinstance(camera, Camera):
         raise GeoTrackError(f"camera must be a geotrack.Camera; got {type(camera).__name__}")
+    if camera.distorted:
+        raise GeoTrackError(
+            "camera has lens distortion (dist) but trackers use a pinhole camera: undistort "
+            "each frame with u = camera.undistorter(), frame = u(frame), and pass u.camera"
+        )
     return camera
 
 
@@ -24,7 +29,7 @@ def check_model(model) -> BodyModel:
     if not isinstance(model, BodyModel):
         raise GeoTrackError(
             f"model must be a geotrack.BodyModel; got {type(model).__name__}. "
-            "Build one with geotrack.BodyModel.from_xml(xml)."
+            "Build one with geotrack.BodyModel.from_file(path) (or from_xml(text))."
         )
     return model
 

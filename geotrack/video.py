@@ -293,7 +293,7 @@ def error_colors(errors_mm, good_mm: float = 10.0, bad_mm: float = 50.0) -> np.n
     e = np.asarray(errors_mm, dtype=float)
     s = np.clip((e - good_mm) / (bad_mm - good_mm), 0.0, 1.0)
     rgb = np.stack([np.minimum(1, 2 * s), np.minimum(1, 2 * (1 - s)), np.zeros_like(s)], -1)
-    rgb = (255 * rgb).astype(np.uint8)
+    rgb = (255 * np.nan_to_num(rgb)).astype(np.uint8)
     rgb[~np.isfinite(e)] = 128
     return rgb
 

@@ -1,0 +1,250 @@
+"""The command line ``python -m geotrack track``: outputs, errors, interrupts."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+import geotrack
+from geotrack import cli, formats
+from tests.geotrack.conftest import look_at, render_clip
+from tests.geotrack.model_files import mesh_motion, write_mesh_model
+
+N_FRAMES = 12
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    """A user's folder: mesh model with an include, a clip as an image folder, camera, q0,
+    constraints (the tip on the sphere it runs on while the wrist is still)."""
+    d = tmp_path_factory.mktemp("user")
+    model_path = write_mesh_model(d / "model")
+    model = geotrack.BodyModel.from_file(model_path)
+    camera = look_at([0.2, -0.7, 0.25], [0.2, 0.0, 0.0], 160, 120)
+    qpos = mesh_motion(N_FRAMES)
+    qpos[:, 2] = qpos[0, 2]  # the wrist holds still: the tip stays on a sphere
+    frames = render_clip(model, camera, qpos)
+    (d / "frames").mkdir()
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(d / "frames" / f"{i:04d}.png"), f[:, :, ::-1])
+    camera.save(d / "camera.json")
+    formats.save_q0(d / "q0.json", model, qpos[0])
+    radius = float(np.linalg.norm(model.site_positions(qpos[0], ["tip"])[0]))
+    constraints = [geotrack.SiteConstraint("tip", geotrack.Sphere([0, 0, 0], radius))]
+    formats.save_constraints(d / "constraints.json", constraints)
+    (d / "options.json").write_text(json.dumps({"pyramid_levels": 2}))
+    return {
+        "dir": d,
+        "model": model,
+        "camera": camera,
+        "frames": frames,
+        "qpos": qpos,
+        "constraints": constraints,
+        "args": [
+            str(d / "frames"),
+            "--model",
+            str(model_path),
+            "--camera",
+            str(d / "camera.json"),
+            "--q0",
+            str(d / "q0.json"),
+            "--constraints",
+            str(d / "constraints.json"),
+            "--options",
+            str(d / "options.json"),
+            "--tracked-joints",
+            "shoulder_yaw,shoulder_pitch",
+            "--quiet",
+        ],
+    }
+
+
+@pytest.fixture(scope="module")
+def tracked(inputs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("results") / "out"
+    assert cli.main(["track", *inputs["args"], "--out", str(out)]) == 0
+    return out
+
+
+def test_the_outputs_are_written(tracked, inputs):
+    model = inputs["model"]
+    names = sorted(p.name for p in tracked.iterdir())
+    assert names == [
+        "diagnostics.csv",
+        "overlay.mp4",
+        "q0.json",
+        "qpos.csv",
+        "summary.json",
+        "tum",
+    ]
+    qpos = pd.read_csv(tracked / "qpos.csv")
+    assert list(qpos.columns) == [
+        "frame",
+        "time_s",
+        "shoulder_yaw_rad",
+        "shoulder_pitch_rad",
+        "wrist_rad",
+    ]
+    assert len(qpos) == N_FRAMES
+    tum = sorted(p.name for p in (tracked / "tum").iterdir())
+    assert tum == sorted([f"{b}.txt" for b in model.body_names] + ["site_tip.txt"])
+    lines = (tracked / "tum" / "site_tip.txt").read_text().splitlines()
+    assert len(lines) == N_FRAMES and len(lines[1].split()) == 8
+    diag = pd.read_csv(tracked / "diagnostics.csv")
+    assert len(diag) == N_FRAMES
+    for col in ("frame", "status", "issues", "residual", "n_points", "constraint_distance_m"):
+        assert col in diag.columns
+    assert set(diag["status"]) <= {"OK", "DEGRADED", "LOST"}
+    summary = json.loads((tracked / "summary.json").read_text())
+    assert summary["frames"] == N_FRAMES and summary["video_codec"] == "h264"
+
+
+def test_the_overlay_video_has_one_frame_per_input_frame(tracked):
+    cap = cv2.VideoCapture(str(tracked / "overlay.mp4"))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == N_FRAMES
+    assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 160
+
+
+def test_the_command_line_tracks_like_the_python_api(tracked, inputs):
+    model = geotrack.BodyModel.from_file(
+        inputs["dir"] / "model" / "arm.xml", tracked_joints=["shoulder_yaw", "shoulder_pitch"]
+    )
+    api = geotrack.track(
+        inputs["frames"],
+        inputs["camera"],
+        model,
+        inputs["qpos"][0],
+        constraints=inputs["constraints"],
+        options=geotrack.TrackerOptions(pyramid_levels=2),
+    )
+    cli_q = pd.read_csv(tracked / "qpos.csv").to_numpy()[:, 2:]
+    # PNG frames are lossless: the same frames, the same numbers
+    np.testing.assert_allclose(cli_q, api.qpos, atol=1e-9)
+
+
+def test_q0_from_keypoints(inputs, tmp_path):
+    model, camera, qpos = inputs["model"], inputs["camera"], inputs["qpos"]
+    kp = {"tip": camera.project(model.site_positions(qpos[0], ["tip"]))[0].tolist()}
+    kp["hand"] = camera.project(model.body_positions(qpos[0])[1])[0].tolist()
+    (tmp_path / "kp.json").write_text(json.dumps(kp))
+    guess = qpos[0] + [0.15, -0.1, 0.0]  # the shoulder off, the (untracked) wrist known
+    formats.save_q0(tmp_path / "guess.json", model, guess)
+    args = list(inputs["args"])
+    args[args.index("--q0") + 1] = str(tmp_path / "guess.json")
+    args += ["--q0-keypoints", str(tmp_path / "kp.json")]
+    out = tmp_path / "out"
+    assert cli.main(["track", *args, "--out", str(out), "--max-frames", "3", "--no-video"]) == 0
+    q0 = formats.load_q0(out / "q0.json", model)
+    np.testing.assert_allclose(q0[:2], qpos[0, :2], atol=1e-5)  # the tracked joints
+    assert json.loads((out / "summary.json").read_text())["q0_keypoint_residual_px"] < 1e-3
+
+
+def _broken_model(folder):
+    path = write_mesh_model(folder / "broken")
+    (folder / "broken" / "meshes" / "box.obj").unlink()
+    return path
+
+
+def _run_fails(capsys, argv):
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (
+            lambda a, d: a.__setitem__(a.index("--camera") + 1, str(d / "nope.json")),
+            "camera file .*nope.json.* does not exist",
+        ),
+        (
+            lambda a, d: a.__setitem__(a.index("--q0") + 1, str(d / "constraints.json")),
+            'constraints.json: expected \\{"qpos"',
+        ),
+        (lambda a, d: a.__setitem__(a.index("--tracked-joints") + 1, "knee"), "unknown joint name"),
+        (lambda a, d: a.__setitem__(0, str(d / "model")), "folder holds no images"),
+        (
+            lambda a, d: a.__setitem__(a.index("--model") + 1, str(_broken_model(d))),
+            "missing asset .*broken/meshes/box.obj",
+        ),
+    ],
+)
+def test_errors_are_one_line_naming_the_file(inputs, tmp_path, capsys, edit, match):
+    args = list(inputs["args"])
+    edit(args, inputs["dir"])
+    code, err = _run_fails(capsys, ["track", *args, "--out", str(tmp_path / "out")])
+    assert code == 1
+    assert err.startswith("geotrack: error: ") and "\n" not in err
+    assert __import__("re").search(match, err), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_camera_of_another_size_is_refused(inputs, tmp_path, capsys):
+    cam = inputs["camera"].scaled(2.0)
+    cam.save(tmp_path / "big.json")
+    args = list(inputs["args"])
+    args[args.index("--camera") + 1] = str(tmp_path / "big.json")
+    code, err = _run_fails(capsys, ["track", *args, "--out", str(tmp_path / "out")])
+    assert code == 1 and "is 160x120 but" in err and "big.json says width 320" in err
+
+
+def test_an_existing_output_folder_needs_overwrite(inputs, tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("keep me")
+    code, err = _run_fails(capsys, ["track", *inputs["args"], "--out", str(out)])
+    assert code == 1 and "--overwrite" in err and (out / "old.txt").exists()
+    argv = ["track", *inputs["args"], "--out", str(out), "--overwrite", "--max-frames", "2"]
+    assert cli.main([*argv, "--no-video"]) == 0
+    assert not (out / "old.txt").exists() and (out / "qpos.csv").exists()
+
+
+def test_ctrl_c_leaves_nothing_behind(inputs, tmp_path, capsys, monkeypatch):
+    real = cli.Tracker.step
+
+    def step(self, frame):
+        if self.index == 3:
+            raise KeyboardInterrupt
+        return real(self, frame)
+
+    monkeypatch.setattr(cli.Tracker, "step", step)
+    code, err = _run_fails(capsys, ["track", *inputs["args"], "--out", str(tmp_path / "out")])
+    assert code == 130
+    assert err == f"geotrack: interrupted; nothing was written to {tmp_path / 'out'}"
+    assert list(tmp_path.iterdir()) == []  # neither the output nor its temporary folder
+
+
+def test_python_dash_m_geotrack_runs(inputs, tmp_path):
+    argv = ["track", *inputs["args"], "--out", str(tmp_path / "out"), "--max-frames", "2"]
+    done = subprocess.run(
+        [sys.executable, "-m", "geotrack", *argv, "--no-video"], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "out" / "qpos.csv").exists()
+    bad = subprocess.run(
+        [sys.executable, "-m", "geotrack", "track", "missing.mp4", "--model", "m.xml",
+         "--camera", "c.json", "--q0", "q.json", "--out", str(tmp_path / "o2")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert bad.returncode == 1 and "Traceback" not in bad.stderr
+    assert bad.stderr.strip().count("\n") == 0
+
+
+def test_a_distorted_camera_file_is_undistorted_before_tracking(inputs, tmp_path):
+    c = inputs["camera"]
+    geotrack.Camera(c.K, c.R, c.t, c.width, c.height, [-0.2, 0.05, 0.0, 0.0]).save(
+        tmp_path / "cam.json"
+    )
+    args = list(inputs["args"])
+    args[args.index("--camera") + 1] = str(tmp_path / "cam.json")
+    out = tmp_path / "out"
+    assert cli.main(["track", *args, "--out", str(out), "--max-frames", "3"]) == 0
+    assert len(pd.read_csv(out / "diagnostics.csv")) == 3
