@@ -14,7 +14,8 @@ Three steps (``all`` runs them in turn)::
 The clip is the door scene of ``sim_scenes`` (a person pulling a door open by its knob;
 the hand's grip site runs on the circle of the knob: a cylinder and a plane). The video is
 H.264 at ``--crf`` (lossy: the comparison measures what the compression costs); the truth
-(``truth_qpos.npy``) is for the comparison only — the command line never reads it.
+(``truth.json`` says how to render the clip again from the render cache) is for the
+comparison only — the command line never reads it.
 """
 
 from __future__ import annotations
@@ -30,11 +31,13 @@ import numpy as np
 
 import geotrack
 from geotrack import formats
-from geotrack.io import pose_trajectory, write_text
+from geotrack.io import pose_trajectory, read_json, write_json, write_text
 from geotrack.video import open_frames, write_video
 
 
-def write(out: Path, *, frames: int, width: int, height: int, seed: int, crf: int) -> list[str]:
+def write(
+    out: Path, *, frames: int, width: int, height: int, seed: int = 0, crf: int = 4
+) -> list[str]:
     """Render the clip and write the user's files; returns the ``geotrack track`` command."""
     import sim_scenes
 
@@ -47,8 +50,9 @@ def write(out: Path, *, frames: int, width: int, height: int, seed: int, crf: in
     formats.save_q0(out / "q0.json", model, seq.qpos[0])
     formats.save_constraints(out / "constraints.json", seq.constraints)
     write_text(out / "tracked_joints.txt", ",".join(seq.tracked_joints) + "\n")
-    np.save(out / "truth_qpos.npy", seq.qpos)
-    np.save(out / "frames.npy", seq.frames)  # the lossless frames, for the API comparison
+    # how to render the clip again (cached): its truth and lossless frames, for compare only
+    clip = {"name": "door", "n_frames": frames, "width": width, "height": height, "seed": seed}
+    write_json(out / "truth.json", clip)
     return command(out)
 
 
@@ -83,11 +87,13 @@ def compare(out: Path) -> dict:
     q0 = formats.load_q0(out / "q0.json", model)
     constraints = formats.load_constraints(out / "constraints.json", model)
     sites = list(dict.fromkeys(c.site for c in constraints))
-    truth = np.load(out / "truth_qpos.npy")
+    import sim_scenes
+
+    seq = sim_scenes.render(**read_json(out / "truth.json"))  # from the render cache
+    truth, original = seq.qpos, seq.frames
     cli = np.loadtxt(out / "out" / "qpos.csv", delimiter=",", skiprows=1)[:, 2:]
-    api = geotrack.track(np.load(out / "frames.npy"), camera, model, q0, constraints=constraints)
+    api = geotrack.track(original, camera, model, q0, constraints=constraints)
     decoded = np.stack(list(open_frames(out / "clip.mp4")))
-    original = np.load(out / "frames.npy")
     diff = decoded.astype(float) - original
     res = {
         "frames": len(truth),
@@ -109,7 +115,7 @@ def main(argv=None) -> int:
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--crf", type=int, default=10, help="H.264 quality of clip.mp4 (0-51)")
+    p.add_argument("--crf", type=int, default=4, help="H.264 quality of clip.mp4 (0-51)")
     args = p.parse_args(argv)
     if args.step in ("write", "all"):
         cmd = write(

@@ -33,6 +33,7 @@ __all__ = [
 #: (50 mm) twice over means the model no longer overlaps its image.
 LOST_MPJPE_MM = 100.0
 
+
 def body_trajectory(model, qpos) -> np.ndarray:
     """Joint centres (T, n_bodies, 3), metres, world frame (see :func:`pose_trajectory`)."""
     return pose_trajectory(model, qpos)[0]

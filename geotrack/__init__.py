@@ -28,6 +28,7 @@ from geotrack.fitting import (  # noqa: E402
     fit_plane,
     fit_sphere,
 )
+from geotrack.pose import InitialPose, initial_pose  # noqa: E402
 from geotrack.prior import PRIOR_FAMILIES, SurfacePrior  # noqa: E402
 from geotrack.surfaces import (  # noqa: E402
     Curve,
@@ -76,6 +77,8 @@ __all__ = [
     "FrameDiagnostics",
     "FrameStatus",
     "TrackStatus",
+    "initial_pose",
+    "InitialPose",
     "estimate_surface",
     "SurfaceEstimate",
     "EstimateRound",

@@ -1,6 +1,6 @@
 """Command line: ``python -m sim_scenes list`` and ``python -m sim_scenes render NAME --out DIR``.
 
-``render`` writes DIR/NAME.mp4 (watchable video), DIR/ground_truth.csv (frame, qpos by joint,
+``render`` writes DIR/NAME.mp4 (H.264 video), DIR/ground_truth.csv (frame, qpos by joint,
 constrained-site positions), DIR/camera.json (K, R, t, width, height) and DIR/NAME.npz
 (the Sequence, readable with ``sim_scenes.Sequence.load``).
 """

@@ -8,7 +8,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import tempfile
 from pathlib import Path
 
@@ -16,10 +15,10 @@ from geotrack import _gl
 
 _gl.select_backend()
 
-import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from geotrack import video as geotrack_video  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from sim_scenes.sequence import Sequence, atomic_write  # noqa: E402
 
@@ -75,24 +74,9 @@ def ground_truth_rows(seq: Sequence) -> tuple[list[str], np.ndarray]:
 
 
 def write_video(path, frames: np.ndarray, fps: float) -> Path:
-    """Frames (T, H, W, 3) uint8 RGB -> an MPEG-4 (mp4v) video at ``fps``, atomically."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        h, w = frames.shape[1:3]
-        writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
-        if not writer.isOpened():
-            raise GeoTrackError(f"OpenCV cannot write an mp4v video to {str(path)!r}")
-        for frame in frames:
-            writer.write(np.ascontiguousarray(frame[:, :, ::-1]))
-        writer.release()
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
+    """Frames (T, H, W, 3) uint8 RGB -> an H.264 video at ``fps`` that browsers play (mp4v
+    where H.264 is unavailable), atomically (:func:`geotrack.video.write_video`)."""
+    return geotrack_video.write_video(path, frames, fps, crf=18)
 
 
 def write_all(seq: Sequence, out_dir, name: str) -> dict[str, Path]:
