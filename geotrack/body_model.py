@@ -34,10 +34,27 @@ def _one_line(exc: Exception) -> str:
     return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
 
 
-def _missing_file(exc: Exception) -> str | None:
-    """The file named by MuJoCo's "Error opening file '...'" message, if that is the error."""
-    m = re.search(r"[Ee]rror opening file '([^']*)'", str(exc))
-    return m.group(1) if m else None
+def _compile(load, source: str, folder: Path | None) -> mujoco.MjModel:
+    """``load()`` with MuJoCo's errors as one GeoTrackError line naming ``source``; a file
+    MuJoCo cannot open is named by its path relative to ``folder`` (None: a string)."""
+    try:
+        return load()
+    except ValueError as exc:
+        m = re.search(r"[Ee]rror opening file '([^']*)'", str(exc))
+        if m is None:
+            raise GeoTrackError(f"{source}: not a valid MJCF model: {_one_line(exc)}") from exc
+        if folder is None:
+            raise GeoTrackError(
+                f"{source} refers to the file {m.group(1)!r}, which cannot be found from a "
+                "string; load the model with BodyModel.from_file(path) so that meshes, "
+                "textures and includes resolve relative to it"
+            ) from exc
+        asset = Path(m.group(1))
+        raise GeoTrackError(
+            f"{source}: missing asset {str(asset if asset.is_absolute() else folder / asset)!r} "
+            "(meshes, textures and includes are found relative to the model file); put the "
+            "file there or fix its file= (or <compiler meshdir/texturedir>) attribute"
+        ) from exc
 
 
 def _names(model, obj, count, start=0) -> list[str]:
@@ -132,17 +149,7 @@ class BodyModel:
                 f"xml must be MJCF text starting with <mujoco>; got {type(xml).__name__} "
                 f"{str(xml)[:60]!r}. For a file on disk use BodyModel.from_file(path)."
             )
-        try:
-            model = mujoco.MjModel.from_xml_string(xml)
-        except ValueError as exc:
-            missing = _missing_file(exc)
-            if missing is not None:
-                raise GeoTrackError(
-                    f"xml refers to the file {missing!r}, which cannot be found from a string; "
-                    "load the model with BodyModel.from_file(path) so that meshes, textures "
-                    "and includes resolve relative to it"
-                ) from exc
-            raise GeoTrackError(f"xml is not a valid MJCF model: {_one_line(exc)}") from exc
+        model = _compile(lambda: mujoco.MjModel.from_xml_string(xml), "xml", None)
         return cls(model, tracked_joints=tracked_joints)
 
     @classmethod
@@ -169,20 +176,7 @@ class BodyModel:
             raise GeoTrackError(
                 f"model file {str(path)!r} does not exist; pass the path of an MJCF (.xml) file"
             )
-        try:
-            model = mujoco.MjModel.from_xml_path(str(path))
-        except ValueError as exc:
-            missing = _missing_file(exc)
-            if missing is not None:
-                asset = Path(missing)
-                if not asset.is_absolute():
-                    asset = path.parent / asset
-                raise GeoTrackError(
-                    f"{path}: missing asset {str(asset)!r} (meshes, textures and includes are "
-                    "found relative to the model file); put the file there or fix its "
-                    "file= (or <compiler meshdir/texturedir>) attribute"
-                ) from exc
-            raise GeoTrackError(f"{path}: not a valid MJCF model: {_one_line(exc)}") from exc
+        model = _compile(lambda: mujoco.MjModel.from_xml_path(str(path)), str(path), path.parent)
         return cls(model, tracked_joints=tracked_joints)
 
     @classmethod

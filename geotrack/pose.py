@@ -17,6 +17,7 @@ among poses the points cannot tell apart, the one nearest to ``q_guess``.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -29,6 +30,8 @@ from geotrack.errors import GeoTrackError
 from geotrack.validation import check_camera, check_model
 
 __all__ = ["InitialPose", "initial_pose"]
+
+log = logging.getLogger("geotrack")
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,14 @@ def initial_pose(
         raise GeoTrackError(f"prior_px must be > 0; got {prior_px!r}")
     if not (isinstance(recentre, int) and recentre >= 1):
         raise GeoTrackError(f"recentre must be an int >= 1; got {recentre!r}")
+    if 2 * len(names) < model.n_dofs:
+        log.warning(
+            "initial_pose: %d points give %d equations for %d tracked degrees of freedom; "
+            "the rest of the pose stays near q_guess",
+            len(names),
+            2 * len(names),
+            model.n_dofs,
+        )
     q_guess = np.array(model.model.qpos0 if q_guess is None else q_guess, dtype=float)
     q_guess = model.clip(model.check_qpos(q_guess, "q_guess"))
     problem = _Reprojection(camera, model, kinds, uv, q_guess, prior_px)

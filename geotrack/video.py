@@ -414,24 +414,15 @@ class Overlay:
                 )
         if label:
             scale = max(0.35, self.camera.height / 800)
-            cv2.putText(
-                img,
-                label,
-                (6, int(22 * scale / 0.6)),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                scale,
-                (0, 0, 0),
-                3 * self._thick,
-                cv2.LINE_AA,
-            )
-            cv2.putText(
-                img,
-                label,
-                (6, int(22 * scale / 0.6)),
-                cv2.FONT_HERSHEY_SIMPLEX,
-                scale,
-                (255, 255, 255),
-                self._thick,
-                cv2.LINE_AA,
-            )
+            for colour, width in (((0, 0, 0), 3 * self._thick), ((255, 255, 255), self._thick)):
+                cv2.putText(
+                    img,
+                    label,
+                    (6, int(22 * scale / 0.6)),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    scale,
+                    colour,
+                    width,
+                    cv2.LINE_AA,
+                )
         return img

@@ -105,7 +105,7 @@ def test_bad_inputs_raise_clear_errors(arm):
         geotrack.BodyModel.from_xml(ARM_XML, tracked_joints=["knee"])
     with pytest.raises(geotrack.GeoTrackError, match="not a valid MJCF"):
         geotrack.BodyModel.from_xml("<mujoco><worldbody><body><bad/></body></worldbody></mujoco>")
-    with pytest.raises(geotrack.GeoTrackError, match="Pass the file's contents"):
+    with pytest.raises(geotrack.GeoTrackError, match="use BodyModel.from_file\\(path\\)"):
         geotrack.BodyModel.from_xml("model.xml")
     with pytest.raises(geotrack.GeoTrackError, match=r"shape \(5,\)"):
         arm.body_positions(np.zeros(4))

@@ -81,22 +81,14 @@ def test_a_mesh_model_from_files_tracks_a_short_clip(model_path, camera):
     assert result.status is geotrack.TrackStatus.OK
 
 
-def test_a_missing_mesh_is_named_by_its_path(model_path):
-    mesh = model_path.parent / "meshes" / "box.obj"
-    mesh.unlink()
+@pytest.mark.parametrize("asset", ["meshes/box.obj", "parts/hand.xml"])
+def test_a_missing_asset_or_include_is_named_by_its_path(model_path, asset):
+    missing = model_path.parent / asset
+    missing.unlink()
     with pytest.raises(geotrack.GeoTrackError) as info:
         geotrack.BodyModel.from_file(model_path)
     message = str(info.value)
-    assert str(mesh) in message and "\n" not in message
-
-
-def test_a_missing_include_is_named_by_its_path(model_path):
-    part = model_path.parent / "parts" / "hand.xml"
-    part.unlink()
-    with pytest.raises(geotrack.GeoTrackError) as info:
-        geotrack.BodyModel.from_file(model_path)
-    message = str(info.value)
-    assert str(part) in message and "\n" not in message
+    assert f"missing asset {str(missing)!r}" in message and "\n" not in message
 
 
 def test_a_missing_model_file_is_named(tmp_path):
