@@ -18,6 +18,7 @@ Files: :meth:`Camera.save` / :meth:`Camera.load` read and write the JSON format 
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -269,7 +270,7 @@ class Camera:
             arrays[key] = json_numbers(d[key], source, key, shapes[key])
         for key in ("width", "height"):
             v = d[key]
-            if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v <= 0:
                 raise GeoTrackError(
                     f"{source}: {key!r} must be a positive integer (pixels); got {v!r}"
                 )
@@ -285,7 +286,7 @@ class Camera:
             if pose == ("R", "t"):
                 return cls(
                     arrays["K"],
-                    arrays["R"],
+                    _nearest_rotation(arrays["R"]),
                     arrays["t"],
                     d["width"],
                     d["height"],
@@ -315,6 +316,18 @@ class Camera:
         K[0, 2] = (K[0, 2] + 0.5) * s - 0.5
         K[1, 2] = (K[1, 2] + 0.5) * s - 0.5
         return Camera(K, self.R, self.t, round(self.width * s), round(self.height * s), self.dist)
+
+
+def _nearest_rotation(R: np.ndarray) -> np.ndarray:
+    """``R`` made exactly orthonormal when it is one up to the rounding of a file written
+    with a few decimals (within 1e-4); anything else is left for Camera to refuse."""
+    if np.allclose(R @ R.T, np.eye(3), rtol=0, atol=1e-12):
+        return R
+    U, _, Vt = np.linalg.svd(R)
+    nearest = U @ Vt
+    if np.linalg.det(nearest) > 0 and np.max(np.abs(nearest - R)) < 1e-4:
+        return nearest
+    return R
 
 
 class Undistorter:

@@ -29,7 +29,7 @@ def check_model(model) -> BodyModel:
     if not isinstance(model, BodyModel):
         raise GeoTrackError(
             f"model must be a geotrack.BodyModel; got {type(model).__name__}. "
-            "Build one with geotrack.BodyModel.from_file(path) (or from_xml(text))."
+            "Build one with geotrack.BodyModel.from_file(path) or BodyModel.from_xml(text)."
         )
     return model
 

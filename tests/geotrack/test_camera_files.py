@@ -92,6 +92,15 @@ def test_unreadable_camera_files_are_named(tmp_path):
         Camera.load(bad)
 
 
+def test_a_rotation_rounded_to_six_decimals_is_accepted(tmp_path):
+    cam = Camera.from_opencv(K, None, RVEC, TVEC, 320, 240)
+    d = cam.to_dict()
+    d["R"] = np.round(cam.R, 6).tolist()
+    path = tmp_path / "cam.json"
+    path.write_text(json.dumps(d))
+    np.testing.assert_allclose(Camera.load(path).R, cam.R, atol=1e-6)
+
+
 def test_scaled_keeps_the_distortion():
     cam = Camera.from_opencv(K, DIST, RVEC, TVEC, 320, 240)
     np.testing.assert_array_equal(cam.scaled(0.5).dist, DIST)
