@@ -10,7 +10,9 @@ updated with ``mj_integratePos`` rather than by adding to quaternions.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,6 +27,34 @@ _DOFS = {
     mujoco.mjtJoint.mjJNT_SLIDE: 1,
     mujoco.mjtJoint.mjJNT_HINGE: 1,
 }
+
+
+def _one_line(exc: Exception) -> str:
+    """MuJoCo's multi-line compiler message on one line."""
+    return "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+
+
+def _compile(load, source: str, folder: Path | None) -> mujoco.MjModel:
+    """``load()`` with MuJoCo's errors as one GeoTrackError line naming ``source``; a file
+    MuJoCo cannot open is named by its path relative to ``folder`` (None: a string)."""
+    try:
+        return load()
+    except ValueError as exc:
+        m = re.search(r"[Ee]rror opening file '([^']*)'", str(exc))
+        if m is None:
+            raise GeoTrackError(f"{source}: not a valid MJCF model: {_one_line(exc)}") from exc
+        if folder is None:
+            raise GeoTrackError(
+                f"{source} refers to the file {m.group(1)!r}, which cannot be found from a "
+                "string; load the model with BodyModel.from_file(path) so that meshes, "
+                "textures and includes resolve relative to it"
+            ) from exc
+        asset = Path(m.group(1))
+        raise GeoTrackError(
+            f"{source}: missing asset {str(asset if asset.is_absolute() else folder / asset)!r} "
+            "(meshes, textures and includes are found relative to the model file); put the "
+            "file there or fix its file= (or <compiler meshdir/texturedir>) attribute"
+        ) from exc
 
 
 def _names(model, obj, count, start=0) -> list[str]:
@@ -127,19 +157,60 @@ class BodyModel:
         Parameters
         ----------
         xml : str
-            MJCF text of the body model (no external assets needed).
+            MJCF text of the body model. Meshes, textures and ``<include>`` files cannot be
+            found from a string: load a model that has them with :meth:`from_file`.
         tracked_joints : sequence of str, optional
             Joints to estimate; default all. Others are held at their initial values.
         """
         if not isinstance(xml, str) or "<mujoco" not in xml:
             raise GeoTrackError(
                 f"xml must be MJCF text starting with <mujoco>; got {type(xml).__name__} "
-                f"{str(xml)[:60]!r}. Pass the file's contents, not its path."
+                f"{str(xml)[:60]!r}. For a file on disk use BodyModel.from_file(path)."
+            )
+        model = _compile(lambda: mujoco.MjModel.from_xml_string(xml), "xml", None)
+        return cls(model, tracked_joints=tracked_joints)
+
+    @classmethod
+    def from_file(cls, path, *, tracked_joints: Sequence[str] | None = None) -> BodyModel:
+        """Compile an MJCF file, resolving its meshes, textures and ``<include>`` files
+        relative to it as MuJoCo does (``MjModel.from_xml_path``; a ``<compiler meshdir>``
+        or ``texturedir`` is relative to the file too).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            The MJCF file of the body model.
+        tracked_joints : sequence of str, optional
+            Joints to estimate; default all. Others are held at their initial values.
+
+        Raises
+        ------
+        GeoTrackError
+            One line naming the file and the problem; a missing asset or include is named
+            by its full path.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise GeoTrackError(
+                f"model file {str(path)!r} does not exist; pass the path of an MJCF (.xml) file"
+            )
+        model = _compile(lambda: mujoco.MjModel.from_xml_path(str(path)), str(path), path.parent)
+        return cls(model, tracked_joints=tracked_joints)
+
+    @classmethod
+    def from_spec(cls, spec, *, tracked_joints: Sequence[str] | None = None) -> BodyModel:
+        """Compile a ``mujoco.MjSpec`` (e.g. ``mujoco.MjSpec.from_file(path)`` edited in
+        code). An already compiled ``mujoco.MjModel`` is taken by the constructor,
+        ``BodyModel(model, tracked_joints=...)``, which keeps it as the tracker's model."""
+        if not isinstance(spec, mujoco.MjSpec):
+            raise GeoTrackError(
+                f"spec must be a mujoco.MjSpec; got {type(spec).__name__}. For an MjModel use "
+                "BodyModel(model), for a file BodyModel.from_file(path)."
             )
         try:
-            model = mujoco.MjModel.from_xml_string(xml)
+            model = spec.compile()
         except ValueError as exc:
-            raise GeoTrackError(f"xml is not a valid MJCF model: {exc}") from exc
+            raise GeoTrackError(f"spec does not compile: {_one_line(exc)}") from exc
         return cls(model, tracked_joints=tracked_joints)
 
     # -- validation -------------------------------------------------------------------

@@ -29,6 +29,7 @@ import numpy as np
 
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
+from geotrack.io import file_mode
 from geotrack.prior import SurfacePrior
 from geotrack.surfaces import SiteConstraint
 
@@ -271,7 +272,7 @@ def atomic_write(path: Path, write) -> None:
             raise _unwritable(path, err) from err
         with os.fdopen(fd, "wb") as f:
             write(f)
-        os.chmod(tmp, _file_mode())
+        os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -287,17 +288,6 @@ def _unwritable(path: Path, err: OSError) -> GeoTrackError:
         f"cannot write to directory {str(path.parent)!r} ({err.strerror}); "
         f"choose a writable output directory"
     )
-
-
-def _file_mode() -> int:
-    """0o666 without the process's umask bits."""
-    try:  # Linux >= 4.7 shows the umask without changing it
-        with open("/proc/self/status", encoding="ascii") as f:
-            umask = next(int(line.split()[1], 8) for line in f if line.startswith("Umask:"))
-    except (OSError, StopIteration, ValueError, IndexError):
-        umask = os.umask(0o022)
-        os.umask(umask)
-    return 0o666 & ~umask
 
 
 # The whole host name (dots made dashes): hosts sharing a cache on a network file system
