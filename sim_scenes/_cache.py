@@ -107,13 +107,25 @@ def _geotrack_closure(sources: list[Path]) -> list[Path]:
     return [seen[n] for n in sorted(seen)]
 
 
+#: sim_scenes modules that never decide a pixel of a render: the command line, the video
+#: and file export of a finished sequence, signal handling.
+_NOT_RENDERING = frozenset({"__main__.py", "export.py", "_signals.py"})
+
+
+def render_sources() -> list[Path]:
+    """The files a render runs: sim_scenes' rendering modules, MJCF and assets, and the
+    geotrack modules they import (directly or through each other)."""
+    pkg = _package_dir("sim_scenes")
+    sources = [f for f in sorted(pkg.glob("*.py")) if f.name not in _NOT_RENDERING]
+    own = sources + sorted(pkg.glob("*.xml")) + sorted(pkg.glob("assets/*"))
+    return own + _geotrack_closure(sources)
+
+
 @lru_cache(maxsize=1)
 def code_version() -> str:
     """Hash of the sources a render runs (see the module docstring), by relative path."""
-    pkg = _package_dir("sim_scenes")
-    own = sorted(pkg.glob("*.py")) + sorted(pkg.glob("*.xml")) + sorted(pkg.glob("assets/*"))
     h = hashlib.sha256()
-    for f in own + _geotrack_closure([f for f in own if f.suffix == ".py"]):
+    for f in render_sources():
         h.update(f"{f.parent.name}/{f.name}".encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]

@@ -354,12 +354,14 @@ def test_the_key_changes_with_mujoco_and_config(monkeypatch):
 
 
 def test_the_key_covers_the_geotrack_modules_a_render_imports():
-    pkg = Path(sim_scenes.__file__).parent
-    closure = {p.name for p in _cache._geotrack_closure(sorted(pkg.glob("*.py")))}
+    closure = {p.name for p in _cache.render_sources() if p.parent.name == "geotrack"}
     # what the scenes build their constraints, cameras and priors with
     assert {"_gl.py", "camera.py", "errors.py", "prior.py", "surfaces.py"} <= closure
     # the tracker does not decide a single pixel: editing it keeps the cached renders
     assert not closure & {"tracker.py", "fusion.py", "visibility.py", "__init__.py"}
+    # nor do the command line and the export of finished sequences (videos)
+    own = {p.name for p in _cache.render_sources() if p.parent.name == "sim_scenes"}
+    assert not own & {"__main__.py", "export.py", "_signals.py"} and "door.py" in own
 
 
 def test_the_closure_follows_imports_of_every_form(tmp_path):
@@ -370,8 +372,9 @@ def test_the_closure_follows_imports_of_every_form(tmp_path):
         "def f():\n    from geotrack.fitting import fit_plane\n"
     )
     names = {p.name for p in _cache._geotrack_closure([src])}
-    # fitting.py imports camera and surfaces itself; `track` is an attribute, not a file
-    assert names == {"camera.py", "surfaces.py", "fitting.py", "errors.py"}
+    # fitting.py imports camera and surfaces itself, camera.py reads its files with io.py;
+    # `track` is an attribute, not a file
+    assert names == {"camera.py", "surfaces.py", "fitting.py", "errors.py", "io.py"}
 
 
 def test_cache_list_and_clear(own_cache, capsys):
