@@ -95,8 +95,11 @@ class TrackerOptions:
     ----------
     iterations : int
         Gauss–Newton iterations per pyramid level (1 = one linear solve of eq. 9).
-    pyramid_levels : int
-        Coarse-to-fine levels (1 = full resolution only).
+    pyramid_levels : int or None
+        Coarse-to-fine levels (1 = full resolution only). None: as many as bring the
+        coarsest level's longer side to 200 px or less, at least 3 (640x480 and below: 3,
+        1280x960: 4), so the capture range in pixels grows with the resolution (a 3-level
+        pyramid lost the door at 1280x960 and double speed, 4 levels held it to 0.2 mm).
     reference : bool
         Align to intensities attached to the model (per-body key frames, see the module
         docstring). False: align frame t to frame t − 1 at the pose estimated there (the
@@ -176,7 +179,7 @@ class TrackerOptions:
     """
 
     iterations: int = 5
-    pyramid_levels: int = 3
+    pyramid_levels: int | None = None
     reference: bool = True
     rekey_rotation_deg: float = 15.0
     rekey_coverage: float = 0.7
@@ -213,8 +216,10 @@ class TrackerOptions:
             if f.type == "bool" or isinstance(v, bool):
                 if not isinstance(v, bool):
                     raise GeoTrackError(f"TrackerOptions.{f.name} must be a bool; got {v!r}")
+            elif f.name == "pyramid_levels" and v is None:
+                continue
             elif f.name in positive_int:
-                if not isinstance(v, int) or v < 1:
+                if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                     raise GeoTrackError(f"TrackerOptions.{f.name} must be an int >= 1; got {v!r}")
             elif f.name == "rekey_rotation_deg":
                 if not (isinstance(v, int | float) and v > 0):
@@ -235,6 +240,7 @@ class TrackerOptions:
             template_refresh=True,
             min_body_points=0,
             bounded_solve=False,
+            pyramid_levels=3,
         )
         base.update(changes)
         return cls(**base)
@@ -387,6 +393,11 @@ def frame_status(issues: Iterable[str]) -> FrameStatus:
             return s
         worst = s
     return worst
+
+
+def auto_pyramid_levels(width: int, height: int) -> int:
+    """Pyramid levels that bring the coarsest level's longer side to ≤ 200 px, at least 3."""
+    return max(3, 1 + int(np.ceil(np.log2(max(width, height) / 200.0))))
 
 
 def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...]:
@@ -558,7 +569,8 @@ class Tracker:
         self.opt = options
         self.q0 = self.body.check_qpos(q0, "q0")
         self.constraints = check_constraints(constraints, self.body)
-        self.levels = [level_camera(camera, k) for k in range(options.pyramid_levels)]
+        self.n_levels = options.pyramid_levels or auto_pyramid_levels(camera.width, camera.height)
+        self.levels = [level_camera(camera, k) for k in range(self.n_levels)]
         nbody = self.body.model.nbody
         self.gain = [np.ones(nbody) for _ in self.levels]
         self.offset = [np.zeros(nbody) for _ in self.levels]
@@ -593,7 +605,7 @@ class Tracker:
         """Per level (H_l, W_l, 3) float32 of (E, E_X, E_Y)."""
         e = smooth(brightness(frame), self.opt.smoothing_sigma)
         out = []
-        for img in pyramid(e, self.opt.pyramid_levels):
+        for img in pyramid(e, self.n_levels):
             ex, ey = spatial_gradients(img)
             out.append(np.dstack([img, ex, ey]))
         return out
@@ -722,9 +734,9 @@ class Tracker:
         out = _Template.concatenate([old, new], len(self.levels))
         _, xmat = self.body.body_poses(q)
         self._key_rot[bodies] = xmat[bodies]
-        for k in range(len(self.levels)):  # fresh intensities: no gain or offset yet
-            self.gain[k][bodies] = 1.0
-            self.offset[k][bodies] = 0.0
+        # The bodies keep their gain and offset: starting a fresh key from gain 1, offset 0
+        # was worse (door hand at double speed, dev seeds 0-4: 0.34 vs 0.19 mm median;
+        # fitting them anew at every iterate instead: 0.35 mm).
         return self._finish(out)
 
     # -- one frame -----------------------------------------------------------------------
@@ -902,7 +914,7 @@ class Tracker:
         M_pix = None
         active = np.zeros(body.n_dofs, bool)
         use_bounds = opt.bounded_solve and self._limited.any()
-        for level in reversed(range(opt.pyramid_levels)):
+        for level in reversed(range(self.n_levels)):
             idx = tpl.levels[level] if level < len(tpl.levels) else None
             pts = tpl.points if idx is None else tpl.points.subset(idx)
             tval = tpl.values[level] if idx is None else tpl.values[level][idx]
@@ -949,7 +961,7 @@ class Tracker:
                 gains.append(_fit_gain_offset(e, tval, bodies, rho, nbody))
         if np.max(np.abs(body.difference(q, q_pred)), initial=0.0) > opt.max_frame_motion:
             return self._failed(q_pred, iterations, "diverged")
-        if len(gains) == opt.pyramid_levels:
+        if len(gains) == self.n_levels:
             self.gain = [g for g, _ in reversed(gains)]
             self.offset = [o for _, o in reversed(gains)]
         out = self._evidence(stacks, tpl, q, M_pix, mu, A)
