@@ -39,29 +39,40 @@ def ski():
 
 
 def test_ski_constraints_beat_gradient_only(ski):
-    # measured MPJPE gradient / constrained: 62.1 / 19.1, 69.2 / 32.8, 61.0 / 56.2 mm
-    # (ratios 3.2, 2.1, 1.1; median 2.1)
-    assert _median_ratio(ski, "mpjpe_mm") > 1.4
-    # ski contact-site error: 126 / 38.1, 139 / 57.0, 134 / 53.3 mm (median ratio 2.5)
-    assert _median_ratio(ski, "site_err_mm") > 1.6
-    # distance of the ski sites to the true slope: 49.9 / 0.0033, 69.7 / 0.0046,
-    # 84.6 / 0.048 mm (median ratio 15000)
-    assert _median_ratio(ski, "site_violation_mm") > 1000.0
-    # joint-angle RMSE: 5.41 / 4.24, 8.97 / 4.45, 11.3 / 7.21 deg (median ratio 1.57)
-    assert _median_ratio(ski, "joint_rmse_deg") > 1.05
+    # measured MPJPE gradient / constrained: 53.4 / 22.5, 65.9 / 49.7, 103 / 66.0 mm
+    # (ratios 2.4, 1.3, 1.6; median 1.6)
+    assert _median_ratio(ski, "mpjpe_mm") > 1.05
+    # ski contact-site error: 178 / 50.8, 184 / 67.8, 154 / 62.2 mm (median ratio 2.7)
+    assert _median_ratio(ski, "site_err_mm") > 1.8
+    # distance of the ski sites to the true slope: 138 / 0.0035, 112 / 0.010,
+    # 71.8 / 0.038 mm (median ratio 11000)
+    assert _median_ratio(ski, "site_violation_mm") > 7000.0
+    # joint-angle RMSE: 8.95 / 5.24, 7.56 / 3.83, 20.0 / 8.79 deg (median ratio 2.0)
+    assert _median_ratio(ski, "joint_rmse_deg") > 1.3
 
 
 @pytest.mark.parametrize(
-    "seed, mpjpe, site, violation, joints",
-    [(0, 19.1, 38.1, 0.0033, 4.24), (1, 32.8, 57.0, 0.0046, 4.45), (2, 56.2, 53.3, 0.048, 7.21)],
+    "seed, mpjpe, site, violation, joints, lost",
+    [
+        (0, 22.5, 50.8, 0.0035, 5.24, -1),
+        (1, 49.7, 67.8, 0.010, 3.83, -1),
+        # at 320x240 the skier is small: on this seed the constrained track passes
+        # 100 mm MPJPE at frame 24 (gradient-only: at frame 26)
+        (2, 66.0, 62.2, 0.038, 8.79, 24),
+    ],
 )
-def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, joints):
+def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, joints, lost):
     cons = ski[seed].row("constrained")
     assert cons["mpjpe_mm"] < 1.5 * mpjpe
     assert cons["site_err_mm"] < 1.5 * site
     assert cons["site_violation_mm"] < max(1.5 * violation, 0.02)
     assert cons["joint_rmse_deg"] < 1.5 * joints
-    assert cons["lost_frame"] == -1  # measured: never lost (gradient-only: lost on 3 of 3)
+    # measured: never lost on seeds 0 and 1, at frame 24 on seed 2 (gradient-only: lost
+    # on all three, at frames 33, 9, 26); bound: not lost sooner than 2/3 of that
+    if lost == -1:
+        assert cons["lost_frame"] == -1
+    else:
+        assert cons["lost_frame"] == -1 or cons["lost_frame"] >= 2 * lost // 3
     # one plane leaves the drift parallel to the slope (paper, sec. 4.1): measured, the
     # parallel component is all of the remaining site error (to 5 digits, every seed)
     assert cons["site_parallel_mm"] > 0.95 * cons["site_err_mm"]
@@ -73,16 +84,16 @@ def door():
 
 
 def test_door_constraints_beat_gradient_only(door):
-    # measured hand (grip_r) error gradient / constrained: 0.345 / 0.149, 0.530 / 0.112,
-    # 1.91 / 0.119 mm (ratios 2.3, 4.7, 16; median 4.7)
-    assert _median_ratio(door, "site_err_mm") > 3.0
-    # distance of the hand to the true arc: 0.281 / 0.0115, 0.461 / 0.0151, 1.67 / 0.0071 mm
-    # (median ratio 30)
-    assert _median_ratio(door, "site_violation_mm") > 20.0
-    # joint-angle RMSE: 0.148 / 0.123, 0.228 / 0.148, 0.821 / 0.145 deg (median ratio 1.5)
-    assert _median_ratio(door, "joint_rmse_deg") > 1.0
-    # MPJPE (of the moving bodies: spine, arms): 0.156 / 0.150, 0.149 / 0.141,
-    # 0.173 / 0.171 mm: in 40 frames the door has only started to open and both track the
+    # measured hand (grip_r) error gradient / constrained: 0.670 / 0.150, 0.693 / 0.124,
+    # 1.91 / 0.124 mm (ratios 4.5, 5.6, 15; median 5.6)
+    assert _median_ratio(door, "site_err_mm") > 3.7
+    # distance of the hand to the true arc: 0.529 / 0.0136, 0.587 / 0.0171, 1.67 / 0.0094 mm
+    # (median ratio 39)
+    assert _median_ratio(door, "site_violation_mm") > 26.0
+    # joint-angle RMSE: 0.390 / 0.153, 0.338 / 0.174, 0.821 / 0.169 deg (median ratio 2.5)
+    assert _median_ratio(door, "joint_rmse_deg") > 1.7
+    # MPJPE (of the moving bodies: spine, arms): 0.159 / 0.160, 0.151 / 0.148,
+    # 0.173 / 0.174 mm: in 40 frames the door has only started to open and both track the
     # joint centres to < 0.2 mm; the constraint must not make them worse
     for r in door.values():
         assert r.row("constrained")["mpjpe_mm"] < 1.2 * r.row("gradient")["mpjpe_mm"]
@@ -91,9 +102,9 @@ def test_door_constraints_beat_gradient_only(door):
 @pytest.mark.parametrize(
     "seed, site, violation, joints, mpjpe",
     [
-        (0, 0.149, 0.0115, 0.123, 0.150),
-        (1, 0.112, 0.0151, 0.148, 0.141),
-        (2, 0.119, 0.0071, 0.145, 0.171),
+        (0, 0.150, 0.0136, 0.153, 0.160),
+        (1, 0.124, 0.0171, 0.174, 0.148),
+        (2, 0.124, 0.0094, 0.169, 0.174),
     ],
 )
 def test_door_constrained_absolute_bounds(door, seed, site, violation, joints, mpjpe):

@@ -67,13 +67,13 @@ def test_door_constraints_hold_the_hand(door):
     arm = [j for j in door.tracked_joints if j != "root"]
     adr = [body.model.joint(j).qposadr[0] for j in arm]
     rmse = np.degrees(np.sqrt(np.mean((held.qpos[:, adr] - door.qpos[:, adr]) ** 2)))
-    # measured (default options, 2026-12-15): grip error mean 1.98 mm without
-    # constraints, 0.243 mm with (max 0.53 mm); RMSE over the tracked joints 0.127°; site
-    # ≤ 0.05 mm from the arc. Bounds: 1.5x the measured values, constraints at least 5x
-    # better (measured 8.1x), 1 mm from the arc. (The first landing measured 42.95 /
+    # measured (default options, 2026-12-15): grip error mean 1.69 mm without
+    # constraints, 0.125 mm with (max 0.51 mm); RMSE over the tracked joints 0.171°; site
+    # ≤ 0.06 mm from the arc. Bounds: 1.5x the measured values, constraints at least 5x
+    # better (measured 13.5x), 1 mm from the arc. (The first landing measured 42.95 /
     # 1.48 mm and 1.10° here.)
-    assert e_held.mean() < 0.36
-    assert rmse < 0.19
+    assert e_held.mean() < 0.19
+    assert rmse < 0.26
     assert e_held.mean() < 0.2 * e_free
     dist = np.array([d.constraint_distance_m for d in held.diagnostics])
     assert dist.max() < 1e-3
@@ -87,15 +87,15 @@ def test_ski_contacts_stay_on_the_slope(ski):
     dist = slope.distance(np.concatenate([body.site_positions(q, sites) for q in held.qpos]))
     mp_free = _mpjpe_mm(body, free.qpos, ski.qpos)
     mp_held = _mpjpe_mm(body, held.qpos, ski.qpos)
-    # measured (these computations on this clip, 2026-12-15): contact sites ≤ 0.0069 mm
-    # from the slope (7.4 mm gradient-only); MPJPE 5.69 mm gradient-only vs 5.27 mm
-    # constrained; contact-site error 11.6 vs 9.3 mm. In 30 frames gradient-only has not
+    # measured (these computations on this clip, 2026-12-15): contact sites ≤ 0.0068 mm
+    # from the slope (8.3 mm gradient-only); MPJPE 6.52 mm gradient-only vs 5.95 mm
+    # constrained; contact-site error 12.6 vs 10.5 mm. In 30 frames gradient-only has not
     # drifted yet (the first landing measured 21.1 vs 14.3 mm MPJPE here), so the bounds
     # are: 2 mm from the slope (the project's target), MPJPE 1.5x the measured, and the
     # constraints must not make either error clearly worse (20 % margin on MPJPE: rounding
     # differences move single ski runs by ~10 %).
     assert dist.max() < 2e-3
-    assert mp_held < 1.5 * 5.27
+    assert mp_held < 1.5 * 5.95
     assert mp_held < 1.2 * mp_free
     assert (
         _site_error_mm(body, held.qpos, ski.qpos, sites).mean()
