@@ -42,6 +42,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields
 
+import cv2
 import numpy as np
 import scipy.linalg
 
@@ -607,7 +608,7 @@ class Tracker:
         out = []
         for img in pyramid(e, self.n_levels):
             ex, ey = spatial_gradients(img)
-            out.append(np.dstack([img, ex, ey]))
+            out.append(cv2.merge((img, ex, ey)))
         return out
 
     # -- model side ----------------------------------------------------------------------
