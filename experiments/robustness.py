@@ -320,25 +320,73 @@ def run_robustness(
         progress=progress,
         desc="robustness",
     )
-    keys = ["cell", "width", "height", "shading", "stride", "noise_sigma", "variant", "method"]
-    tag_cols = ["scene", *keys[:-1], "seed"]
+    by_scene = {}
+    for scene in scenes:
+        mine = [r for r in results if r.summary["scene"] == scene]
+        runs = pd.DataFrame([r.summary for r in mine])
+        cols = [*TAG_COLUMNS, "method", *FRAME_COLUMNS]
+        frames = pd.concat(
+            [r.frames[[c for c in r.frames if c in cols or c.startswith("diag_")]] for r in mine],
+            ignore_index=True,
+        )
+        by_scene[scene] = (runs, frames)
+    return write_outputs(out, by_scene)
+
+
+#: Columns that say which run a row belongs to (besides ``method``).
+KEYS = ["cell", "width", "height", "shading", "stride", "noise_sigma", "variant", "method"]
+TAG_COLUMNS = ["scene", *KEYS[:-1], "seed"]
+#: The issue's acceptance rule: in every cell the default's constrained error is at most
+#: this factor times the better of the other variants, and it loses no run they keep.
+CRITERION_FACTOR = 1.5
+DEFAULT_VARIANT = "default"
+
+
+def criterion_table(agg: pd.DataFrame, method: str = "constrained") -> pd.DataFrame:
+    """Per cell: the default's median site error against the best other variant's, and
+    lost runs; ``ratio <= CRITERION_FACTOR`` and no extra lost run pass."""
+    g = agg[agg["method"] == method]
+    rows = []
+    for cell, c in g.groupby("cell", sort=False):
+        mine = c[c["variant"] == DEFAULT_VARIANT]
+        others = c[c["variant"] != DEFAULT_VARIANT]
+        if mine.empty or others.empty:
+            continue
+        best = others.loc[others["site_err_mm"].idxmin()]
+        err = float(mine["site_err_mm"].iloc[0])
+        lost = int(mine["lost_runs"].iloc[0]) if "lost_runs" in mine else 0
+        kept_by_other = int(others["lost_runs"].min()) if "lost_runs" in others else 0
+        ratio = err / float(best["site_err_mm"]) if best["site_err_mm"] > 0 else np.nan
+        rows.append(
+            {
+                "cell": cell,
+                "default_site_err_mm": err,
+                "best_other": best["variant"],
+                "best_other_site_err_mm": float(best["site_err_mm"]),
+                "ratio": ratio,
+                "default_lost_runs": lost,
+                "fewest_other_lost_runs": kept_by_other,
+                "passed": bool(ratio <= CRITERION_FACTOR and lost <= kept_by_other),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def write_outputs(out, by_scene: dict) -> list[Path]:
+    """Write the matrix's tables and figures for ``{scene: (runs, frames)}`` (one summary
+    row per run; the per-frame rows with the tracker's ``diag_*`` evidence) into ``out``."""
     paths = []
     every_frame = []
     with staged_dir(out) as tmp:
-        for scene in scenes:
-            mine = [r for r in results if r.summary["scene"] == scene]
-            runs = pd.DataFrame([r.summary for r in mine])
+        for scene, (runs, frames) in by_scene.items():
             write_csv(tmp / f"robustness_{scene}_runs.csv", runs, float_format="%.6g")
-            agg = aggregate(runs, keys, METRICS)
+            agg = aggregate(runs, KEYS, METRICS)
             agg.insert(0, "scene", scene)
             write_csv(tmp / f"robustness_{scene}.csv", agg, float_format="%.6g")
-            cols = [*tag_cols, "method", *FRAME_COLUMNS]
-            frames = pd.concat(
-                [
-                    r.frames[[c for c in r.frames if c in cols or c.startswith("diag_")]]
-                    for r in mine
-                ],
-                ignore_index=True,
+            write_csv(
+                tmp / f"robustness_{scene}_criterion.csv",
+                criterion_table(agg),
+                float_format="%.6g",
             )
             write_csv(
                 tmp / f"robustness_{scene}_frames.csv.gz",
@@ -352,6 +400,6 @@ def run_robustness(
             save_figure(fig, tmp / f"robustness_{scene}.png")
             plt.close(fig)
             paths.append(Path(out) / f"robustness_{scene}.csv")
-        if len(scenes) > 1:
+        if len(by_scene) > 1:
             _write_detector(tmp, "all", pd.concat(every_frame, ignore_index=True))
     return paths

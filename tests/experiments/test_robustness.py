@@ -134,3 +134,28 @@ def test_matrix_subset_writes_tables_heatmap_frames_and_detector(
     assert "| all |" in (tmp_path / "robustness_synthetic_detector.md").read_text()
     assert (tmp_path / "robustness_synthetic.png").stat().st_size > 1000
     assert not list(tmp_path.glob(".*"))
+
+
+def test_criterion_table_compares_the_default_with_the_best_other_variant():
+    import pandas as pd
+
+    from experiments.robustness import criterion_table
+
+    agg = pd.DataFrame(
+        [
+            dict(cell="a", method="constrained", variant="default", site_err_mm=1.4, lost_runs=0),
+            dict(cell="a", method="constrained", variant="old", site_err_mm=1.0, lost_runs=1),
+            dict(cell="a", method="constrained", variant="f2f", site_err_mm=2.0, lost_runs=0),
+            dict(cell="b", method="constrained", variant="default", site_err_mm=1.6, lost_runs=0),
+            dict(cell="b", method="constrained", variant="old", site_err_mm=1.0, lost_runs=0),
+            dict(cell="c", method="constrained", variant="default", site_err_mm=0.5, lost_runs=1),
+            dict(cell="c", method="constrained", variant="old", site_err_mm=1.0, lost_runs=0),
+            dict(cell="a", method="gradient", variant="default", site_err_mm=99.0, lost_runs=5),
+        ]
+    )
+    t = criterion_table(agg).set_index("cell")
+    assert t.loc["a", "best_other"] == "old" and t.loc["a", "ratio"] == pytest.approx(1.4)
+    assert t.loc["a", "passed"]  # 1.4x the best, and no run lost that another keeps
+    assert not t.loc["b", "passed"]  # 1.6x
+    assert not t.loc["c", "passed"]  # better, but loses a run the old variant keeps
+    assert list(t.index) == ["a", "b", "c"]  # gradient-only rows are not judged
