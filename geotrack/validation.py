@@ -48,6 +48,14 @@ def _check_pixels(arr: np.ndarray, what: str) -> None:
             )
 
 
+def _check_size(shape, camera: Camera, what: str) -> None:
+    if tuple(shape) != (camera.height, camera.width):
+        raise GeoTrackError(
+            f"{what} {shape[1]}x{shape[0]} (W x H) but the camera is "
+            f"{camera.width}x{camera.height}; use camera.scaled(...) or resize the frames"
+        )
+
+
 def check_frame(frame, camera: Camera) -> np.ndarray:
     """One frame, (H, W, 3) RGB or (H, W) grey, uint8 or float brightness in [0, 1]."""
     arr = np.asarray(frame)
@@ -56,11 +64,7 @@ def check_frame(frame, camera: Camera) -> np.ndarray:
             f"a frame must have shape (H, W, 3) or (H, W); got {arr.shape}. "
             "Pass one video frame at a time (RGB or grey)."
         )
-    if arr.shape[:2] != (camera.height, camera.width):
-        raise GeoTrackError(
-            f"the frame is {arr.shape[1]}x{arr.shape[0]} (W x H) but the camera is "
-            f"{camera.width}x{camera.height}; use camera.scaled(...) or resize the frames"
-        )
+    _check_size(arr.shape[:2], camera, "the frame is")
     _check_pixels(arr, "frames")
     return arr
 
@@ -75,11 +79,7 @@ def check_frames(frames, camera: Camera) -> np.ndarray:
         )
     if arr.shape[0] < 1:
         raise GeoTrackError("frames must hold at least one frame; got 0")
-    if arr.shape[1:3] != (camera.height, camera.width):
-        raise GeoTrackError(
-            f"frames are {arr.shape[2]}x{arr.shape[1]} (W x H) but the camera is "
-            f"{camera.width}x{camera.height}; use camera.scaled(...) or resize the frames"
-        )
+    _check_size(arr.shape[1:3], camera, "frames are")
     _check_pixels(arr, "frames")
     return arr
 
