@@ -21,7 +21,6 @@ every frame (it drives the progress bar; ``run`` counts repeated passes over the
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ import numpy as np
 
 import geotrack
 from geotrack.errors import GeoTrackError
-from geotrack.estimate import estimate_surface
+from geotrack.estimate import EstimateOptions, estimate_surface
 from geotrack.surfaces import Curve, FixedPoint, SiteConstraint
 
 __all__ = [
@@ -266,7 +265,7 @@ def _fixed_at_start(ctx: MethodContext, prior) -> tuple:
     )
 
 
-_ESTIMATE_WEIGHT = float(inspect.signature(estimate_surface).parameters["weight"].default)
+_ESTIMATE_WEIGHT = EstimateOptions().weight
 
 
 def _estimated(ctx: MethodContext) -> MethodOutput:
@@ -279,15 +278,16 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     paper sec. 4.2 — while its centre, radius and height are estimated). A "point" prior
     (planted feet) is no estimate: its sites are fixed where ``q0`` puts them, in every run.
 
-    The constraint weight while estimating is estimate_surface's own default (measured by
-    its author: a weight that leaves the image evidence a say, so the trajectory-to-surface
-    distance can tell good surfaces from bad), times ``ctx.weight_scale``. The start is a
-    gradient-only run. Several surfaces are estimated one after the other, each with the
-    surfaces estimated before as known constraints. The method's result is one more track
-    with every estimated surface at the prior's weight (the user's trust in the fact, as
-    the scene's constraints carry for "constrained"), so that with the scenes' equal
-    weights the two methods differ only in the surfaces. The time per frame is the total
-    over all runs / T.
+    The estimation is estimate_surface's default (``EstimateOptions()``: the joint
+    estimation of the poses and the surface, the surface chosen by the photometric residual
+    of its constrained run), with its constraint weight — one that leaves the image evidence
+    a say — times ``ctx.weight_scale``. The start is a gradient-only run. Several surfaces
+    are estimated one after the other, each with the surfaces estimated before as known
+    constraints. The method's result is one more track with every estimated surface at the
+    prior's weight (the user's trust in the fact, as the scene's constraints carry for
+    "constrained"), so that with the scenes' equal weights the two methods differ only in
+    the surfaces. The note names the method and criterion and the surface parameters'
+    standard deviations. The time per frame is the total over all runs / T.
     """
     fixed = tuple(c for p in ctx.prior if p.family == "point" for c in _fixed_at_start(ctx, p))
     surfaces = [p for p in ctx.prior if p.family != "point"]
@@ -309,9 +309,8 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             site=sites if len(sites) > 1 else sites[0],
             family=prior.family,
             direction=prior.direction,
-            weight=weight,
-            options=options,
             constraints=fixed + known,
+            options=EstimateOptions(weight=weight, tracker=options),
             callback=callback,
         )
         for r in est.rounds:  # one row per shared surface; "a+b" names its sites
@@ -324,13 +323,22 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
                     "surface": r.surface,
                     "best": r.index == est.best_round,
                     "status": est.status.name,
+                    "photometric": r.photometric,
+                    "newton_step_m": r.newton_step_m,
+                    "accepted": r.accepted,
+                    "method": est.method,
+                    "criterion": est.criterion,
                 }
             )
         if est.surface is not None:
             known += tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
             w_final = prior.weight * ctx.weight_scale
             final += tuple(c for s in sites for c in _as_constraints(s, est.surface, w_final))
-        notes.append(f"{'+'.join(sites)}: {est.status.name} ({est.message})")
+        std = ", ".join(f"{k} {1e3 * v:.3g}e-3" for k, v in est.std.items())
+        notes.append(
+            f"{'+'.join(sites)}: {est.status.name} ({est.method}, {est.criterion}: "
+            f"{est.message}{'; std ' + std if std else ''})"
+        )
     if not surfaces:
         notes.append("no surface in the prior to estimate: tracked with the known points only")
     # The final track uses the estimated surfaces at the prior's weights (section 3

@@ -15,6 +15,7 @@ from geotrack.body_model import BodyModel  # noqa: E402
 from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.estimate import (  # noqa: E402
+    EstimateOptions,
     EstimateRound,
     EstimateStatus,
     SurfaceEstimate,
@@ -78,6 +79,7 @@ __all__ = [
     "TrackStatus",
     "estimate_surface",
     "SurfaceEstimate",
+    "EstimateOptions",
     "EstimateRound",
     "EstimateStatus",
     "fit_plane",

@@ -1,39 +1,58 @@
 """Estimating a constraint surface during tracking (paper, section 3).
 
-The paper starts from a surface that contains the constrained point's trajectory — fitted
+Both methods start from a surface that contains the constrained point's trajectory — fitted
 to the site positions of a few key-frame poses, or to the trajectory of a gradient-only
-tracking run — and then alternates
+tracking run — and then track the sequence with the surface as constraint (eq. 9) again and
+again, changing the surface between runs. They differ in how the surface is changed and how
+the returned one is chosen (``EstimateOptions.method`` and ``criterion``):
 
-1. track the sequence with the surface as constraint (eq. 9),
-2. fit a new surface to the site's new trajectory,
+``method="joint"`` (default, :mod:`geotrack.joint_estimate`)
+    The poses of all frames and the surface parameters are one least-squares problem:
+    image residual of the eq. (4) rows plus the constraint as soft rows on the shared
+    parameters. Each run gives the exact gradient of that objective in the surface
+    parameters and, with the pose blocks eliminated (Schur complement), its Gauss–Newton
+    curvature; the step length along each Newton direction is chosen by the image.
+``method="alternation"`` (the paper's)
+    Fit a new surface to the site's new trajectory, track again, for as long as the
+    trajectory-to-surface distance keeps decreasing (sec. 3, step 3). This is coordinate
+    descent on the same objective with the poses held while the surface moves, so every
+    step is too short where the image hardly sees the site (depth): on the door, seed 7,
+    the hinge went from 81 to 63 mm off over ten rounds, still "improving". And the distance
+    is a poor judge: a trajectory pulled onto a wrong surface lies on it, so the distance
+    keeps falling while the surface slides along a poorly determined direction.
 
-for as long as the mean distance between the tracked trajectory and the surface it was
-tracked with keeps decreasing. The argument (sec. 3, step 3): a wrong surface conflicts with
-the image constraints (eq. 4), so the least-squares solution of eq. (9) leaves the site off
-the surface; as the surface approaches the true one both constraints can be met and the
-distance shrinks. The surface of the round with the smallest distance is returned with
-that round's tracking.
+Criteria (which run's surface is returned)
+    ``"photometric"`` (default): the lowest photometric residual of the constrained run, the
+    mean over frames of ``FrameDiagnostics.residual²`` (LOST frames count with the largest
+    value of the run) — a wrong surface makes the image disagree with the pose. Measured on
+    the door at 640x480, seed 7, over circles through the known first hand position: the
+    residual is lowest at the true circle, 12 % above it 20 mm off. ``"distance"``: the
+    smallest mean trajectory-to-surface distance (the paper's; the alternation's stopping
+    rule either way).
 
-This only works if the constraint weight leaves the image evidence a say: with a very
-large weight every surface is met exactly and the distance no longer tells good surfaces
-from bad ones — it can keep falling while the surface slides along a poorly determined
-direction (a short arc's centre/radius trade-off). And the alternation cannot remove what
-the images do not contradict: a tracker's slow drift in weakly observed directions ends up
-in the surface (measured: a palm's ~4 mm drift tilted a fitted plane by ~1.2°).
+The first pose is known, so frame 0's site positions lie on the surface: the start fits
+count them as much as the whole trajectory, and the joint method holds them on the surface
+exactly (``EstimateOptions.anchor``).
+
+Uncertainty: the normal matrix of the shared block (the Schur complement) gives the
+surface parameters' covariance, ``SurfaceEstimate.covariance`` (white-residual assumption:
+a lower bound, see :mod:`geotrack.joint_estimate`).
 
 Nothing here reads ground truth: the inputs are the frames, the camera, the body model, the
-first pose and the constraint *family*.
+first pose and the constraint's family (and any known direction).
 """
 
 from __future__ import annotations
 
 import enum
 import logging
+import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from geotrack.body_model import BodyModel
 from geotrack.errors import GeoTrackError
 from geotrack.fitting import (
     DegenerateFitError,
@@ -46,23 +65,127 @@ from geotrack.fitting import (
 )
 from geotrack.surfaces import Curve, Cylinder, Plane, SiteConstraint, Sphere, _unit
 
-__all__ = ["EstimateStatus", "EstimateRound", "SurfaceEstimate", "FAMILIES", "estimate_surface"]
+__all__ = [
+    "EstimateStatus",
+    "EstimateOptions",
+    "EstimateRound",
+    "SurfaceEstimate",
+    "FAMILIES",
+    "METHODS",
+    "CRITERIA",
+    "estimate_surface",
+]
 
 _log = logging.getLogger(__name__)
 
 FAMILIES = ("plane", "sphere", "cylinder", "circle")
+METHODS = ("joint", "alternation")
+CRITERIA = ("photometric", "distance")
 
 
 class EstimateStatus(enum.Enum):
-    """Why the alternation stopped."""
+    """Why the estimation stopped."""
 
     CONVERGED = "converged"
-    """The trajectory-to-surface distance stopped decreasing (sec. 3, step 3)."""
+    """joint: the Newton step or the criterion's gain fell below its tolerance, or no step
+    improved the criterion; alternation: the distance stopped decreasing (sec. 3, step 3)."""
     MAX_ROUNDS = "max_rounds"
-    """It was still decreasing after ``max_rounds`` constrained tracking runs."""
+    """It was still improving after ``max_rounds`` constrained tracking runs."""
     DEGENERATE = "degenerate"
     """A trajectory did not determine a surface of the family (e.g. a site that hardly
     moved); the best surface so far, if any, is returned."""
+
+
+@dataclass(frozen=True)
+class EstimateOptions:
+    """How :func:`estimate_surface` estimates (everything but what the user knows).
+
+    Attributes
+    ----------
+    method : {"joint", "alternation"}
+        Module docstring.
+    criterion : {"photometric", "distance"}
+        Which run's surface is returned (module docstring).
+    weight : float
+        Weight ``w`` of the constraint rows while estimating (eq. 9), relative to the pixel
+        block (:class:`geotrack.SiteConstraint`). Keep it moderate so that the image has a
+        say: with a very large weight every surface is met exactly and only the photometric
+        residual still tells surfaces apart (test arm: w = 0.3 moved the alternation's
+        hinge axis from 7.7 to 3.4 mm off, w = 1 let it slide to 14 mm).
+    tracker : TrackerOptions or None
+        Tracker options for every run (None: ``TrackerOptions()``).
+    max_rounds : int
+        Largest number of constrained tracking runs.
+    rtol : float
+        alternation: the distance "decreases" only if it falls by more than this fraction;
+        joint: stop when a cycle of line searches lowers the criterion by no more than this
+        fraction.
+    tol_m : float
+        joint: stop when the Newton step of the surface parameters is below this, metres
+        (direction parameters times the trajectory's RMS extent).
+    max_step_m : float
+        joint: the largest change of the surface per trial run, metres (same measure).
+    anchor : float
+        joint: weight of frame 0's site rows relative to one frame's, times the number of
+        frames (1: as much as the whole trajectory); ``inf`` (default): the surface passes
+        through frame 0's sites exactly, as the tracker takes ``q0`` as exact. The start
+        fits always use 1 (or 0 if ``anchor`` is 0).
+    loss, f_scale
+        Robust loss and its scale in metres for the surface fits (:mod:`geotrack.fitting`).
+    uncertainty : bool
+        Compute ``SurfaceEstimate.covariance`` (the alternation needs one extra pass over
+        the frames for it; the joint method has it from its last run).
+    """
+
+    method: str = "joint"
+    criterion: str = "photometric"
+    weight: float = 0.3
+    tracker: object = None
+    max_rounds: int = 16
+    rtol: float = 0.01
+    tol_m: float = 2e-4
+    max_step_m: float = 0.03
+    anchor: float = math.inf
+    loss: str = "soft_l1"
+    f_scale: float = 0.01
+    uncertainty: bool = True
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise GeoTrackError(
+                f"EstimateOptions.method must be one of {', '.join(METHODS)}; got {self.method!r}"
+            )
+        if self.criterion not in CRITERIA:
+            raise GeoTrackError(
+                f"EstimateOptions.criterion must be one of {', '.join(CRITERIA)}; "
+                f"got {self.criterion!r}"
+            )
+        m = self.max_rounds
+        if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
+            raise GeoTrackError(f"EstimateOptions.max_rounds must be an integer >= 1; got {m!r}")
+        if not (np.isfinite(self.rtol) and 0 <= self.rtol < 1):
+            raise GeoTrackError(f"EstimateOptions.rtol must be in [0, 1); got {self.rtol!r}")
+        for name in ("weight", "tol_m", "max_step_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise GeoTrackError(f"EstimateOptions.{name} must be a positive number; got {v!r}")
+        if not (isinstance(self.anchor, int | float) and self.anchor >= 0):
+            raise GeoTrackError(
+                f"EstimateOptions.anchor must be a number >= 0 (inf: exact); got {self.anchor!r}"
+            )
+        _robust(self.loss, self.f_scale)
+        if self.tracker is not None:
+            from geotrack.tracker import TrackerOptions
+
+            if not isinstance(self.tracker, TrackerOptions):
+                raise GeoTrackError(
+                    f"EstimateOptions.tracker must be TrackerOptions or None; got "
+                    f"{type(self.tracker).__name__}"
+                )
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(self))
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,12 +200,20 @@ class EstimateRound:
         The surface the run was tracked with; world frame, metres.
     mean_distance_m, max_distance_m : float
         Mean and largest distance of the tracked site positions (all frames, all sites) to
-        ``surface``, metres: the paper's stopping quantity.
+        ``surface``, metres.
     fit_rms_m : float
-        RMS distance of the points ``surface`` was fitted to (the previous trajectory or the
-        key poses), metres; NaN for a surface given as ``initial``.
+        RMS distance of the points ``surface`` was fitted to (alternation; NaN for a
+        surface given as ``initial`` or made by a joint step).
     track : TrackResult
         The run's result.
+    photometric : float
+        Mean photometric residual² of the run (brightness², the "photometric" criterion).
+    newton_step_m : float
+        The Gauss–Newton step the joint problem asks for at this run, metres (NaN for the
+        alternation): how far the image wants the surface to move.
+    accepted : bool
+        joint: the run was a step of the iteration (False: a line-search trial); always
+        True for the alternation.
     """
 
     index: int
@@ -91,6 +222,9 @@ class EstimateRound:
     max_distance_m: float
     fit_rms_m: float
     track: object
+    photometric: float = float("nan")
+    newton_step_m: float = float("nan")
+    accepted: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,13 +234,12 @@ class SurfaceEstimate:
     Attributes
     ----------
     surface : Plane, Sphere, Cylinder, Curve or None
-        The estimated surface (world frame, metres): the surface of the round with the
-        smallest trajectory-to-surface distance. ``Curve(Cylinder, Plane)`` for
-        ``family="circle"``. None only if no surface could ever be fitted (status
-        DEGENERATE at the start).
+        The estimated surface (world frame, metres), chosen by ``criterion`` among the
+        rounds. ``Curve(Cylinder, Plane)`` for ``family="circle"``. None only if no surface
+        could ever be fitted (status DEGENERATE at the start).
     track : TrackResult
-        Tracking with ``surface`` as constraint (or the unconstrained start run if
-        ``surface`` is None).
+        Tracking with ``surface`` as constraint at the estimation weight (or the
+        unconstrained start run if ``surface`` is None).
     rounds : tuple of EstimateRound
         Every constrained run, in order.
     status : EstimateStatus
@@ -117,6 +250,14 @@ class SurfaceEstimate:
     initial_track : TrackResult or None
         The start run without the estimated surface (``initial_source == "gradient-only"``).
     message : str
+    method, criterion : str
+        What produced ``surface`` (:class:`EstimateOptions`).
+    parameters : tuple of str
+        Names of the surface parameters of ``covariance`` (the family's chart, see
+        :func:`geotrack.joint_estimate.chart_for`; lengths in metres, ``tilt_*`` in radians).
+    covariance : ndarray of shape (k, k) or None
+        Covariance of those parameters at ``surface`` from the normal matrix of the shared
+        block (a lower bound: residuals taken as independent); None if not computed.
     """
 
     surface: object
@@ -127,6 +268,10 @@ class SurfaceEstimate:
     initial_source: str
     initial_track: object
     message: str
+    method: str = "alternation"
+    criterion: str = "distance"
+    parameters: tuple = ()
+    covariance: np.ndarray | None = field(default=None)
 
     @property
     def distances(self) -> np.ndarray:
@@ -134,9 +279,23 @@ class SurfaceEstimate:
         return np.array([r.mean_distance_m for r in self.rounds])
 
     @property
+    def photometric(self) -> np.ndarray:
+        """Photometric criterion of each round, shape (n_rounds,), brightness²."""
+        return np.array([r.photometric for r in self.rounds])
+
+    @property
     def surfaces(self) -> tuple:
         """The surface each round was tracked with."""
         return tuple(r.surface for r in self.rounds)
+
+    @property
+    def std(self) -> dict[str, float]:
+        """Standard deviation of each surface parameter (``sqrt(diag(covariance))``)."""
+        if self.covariance is None:
+            return {}
+        return dict(
+            zip(self.parameters, np.sqrt(np.maximum(np.diag(self.covariance), 0)), strict=True)
+        )
 
 
 # -- validation ---------------------------------------------------------------------------
@@ -150,13 +309,16 @@ def _sites(site, model) -> tuple[str, ...]:
     return sites
 
 
-def _fitter(family: str, direction, loss: str, f_scale: float) -> Callable[..., SurfaceFit]:
+def _direction(family: str, direction):
     if family not in FAMILIES:
         raise GeoTrackError(f"family must be one of {', '.join(FAMILIES)}; got {family!r}")
     d = None if direction is None else _unit(direction, "direction")
     if family == "sphere" and d is not None:
         raise GeoTrackError("direction has no meaning for family='sphere'; leave it None")
-    loss, f_scale = _robust(loss, f_scale)  # fail before the first tracking run
+    return d
+
+
+def _fitter(family: str, d, loss: str, f_scale: float) -> Callable[..., SurfaceFit]:
     robust = {"loss": loss, "f_scale": f_scale}
     if family == "plane":
         return lambda p: fit_plane(p, normal=d, **robust)
@@ -206,7 +368,17 @@ def _constraints(surface, sites, weight) -> tuple[SiteConstraint, ...]:
     return tuple(SiteConstraint(s, part, weight) for s in sites for part in parts)
 
 
-# -- the alternation ------------------------------------------------------------------------
+def photometric_criterion(track) -> float:
+    """Mean of ``FrameDiagnostics.residual²`` over frames 1.. of a run (brightness²); a
+    LOST frame counts with the largest value of the run (its own residual is NaN)."""
+    diags = getattr(track, "diagnostics", ())[1:]
+    r2 = np.array([float(getattr(d, "residual", np.nan)) ** 2 for d in diags])
+    if r2.size == 0 or not np.any(np.isfinite(r2)):
+        return float("nan")
+    return float(np.mean(np.where(np.isfinite(r2), r2, np.nanmax(r2))))
+
+
+# -- the entry point ----------------------------------------------------------------------
 def estimate_surface(
     frames,
     camera,
@@ -215,25 +387,19 @@ def estimate_surface(
     *,
     site: str | Sequence[str],
     family: str,
-    initial=None,
-    weight: float = 0.3,
-    options=None,
-    max_rounds: int = 10,
-    key_poses=None,
     direction=None,
+    initial=None,
+    key_poses=None,
     constraints: Sequence[SiteConstraint] = (),
-    rtol: float = 0.01,
-    loss: str = "soft_l1",
-    f_scale: float = 0.01,
+    options: EstimateOptions | None = None,
     callback: Callable[[int, int], None] | None = None,
-    anchor_first: bool = True,
 ) -> SurfaceEstimate:
     """Estimate a constraint surface and the motion together (sec. 3).
 
     Parameters
     ----------
     frames : ndarray of shape (T, H, W, 3), uint8
-        The video, as for :func:`geotrack.track`.
+        The video, as for :func:`geotrack.track` (an array: it is tracked many times).
     camera : Camera
     model : BodyModel
     q0 : ndarray of shape (nq,)
@@ -245,40 +411,23 @@ def estimate_surface(
         ``"circle"`` is the door's pair: a Cylinder with its axis normal to the circle's
         plane through its centre plus the Plane of the circle, applied as two
         SiteConstraints per site (a curve, sec. 2.3).
-    initial : Plane, Sphere, Cylinder or Curve(Cylinder, Plane), optional
-        A first surface; skips the start run.
-    weight : float
-        Weight ``w_i`` of every constraint row (eq. 9), relative to the pixel block (see
-        :class:`geotrack.SiteConstraint`). Keep it moderate (module docstring): on the test
-        arm's door-like circle, w = 0.3 moved the hinge axis from 7.7 to 3.4 mm off and the
-        radius error from 7.4 to 0.9 mm, while w = 1 let the circle slide to 14 mm / 13 mm
-        with the distance still falling (tests/geotrack/test_estimate.py).
-    options : TrackerOptions, optional
-        Tracker options for every run.
-    max_rounds : int
-        Largest number of constrained tracking runs.
-    key_poses : array_like of shape (K, nq), optional
-        Poses of key frames from model fitting; the first surface is fitted to their site
-        positions (used only when ``initial`` is None).
     direction : array_like of shape (3,), optional
         A known direction, world frame: for "plane" the fixed normal (only the offset is
         estimated); for "circle" the fixed normal of the circle's plane, i.e. the cylinder
         axis (the door: ``(0, 0, 1)``, a horizontal plane at handle height around a
         vertical hinge); for "cylinder" a hint for the axis, refined. Not for "sphere".
+    initial : Plane, Sphere, Cylinder or Curve(Cylinder, Plane), optional
+        A first surface; skips the start run.
+    key_poses : array_like of shape (K, nq), optional
+        Poses of key frames from model fitting; the first surface is fitted to their site
+        positions (used only when ``initial`` is None).
     constraints : sequence of SiteConstraint
         Other, known constraints applied in every run (including the start run).
-    rtol : float
-        The distance "decreases" only if it falls by more than this fraction.
-    loss, f_scale
-        Robust loss and its scale in metres for the surface fits (:mod:`geotrack.fitting`).
+    options : EstimateOptions, optional
+        Method, criterion, weight, tracker options, budgets (default ``EstimateOptions()``).
     callback : callable, optional
         ``callback(run, frame_index)`` after every tracked frame; ``run`` is 0 for the
         start run and k ≥ 1 for the k-th constrained run.
-    anchor_first : bool
-        The first pose ``q0`` is known, so every fit also passes through the sites' frame-0
-        positions, weighted as much as the whole tracked trajectory. Without it a surface
-        fitted to a drifting start run can miss the hand's known first position, and the
-        constraint then pulls the hand off it in frame 1.
 
     Returns
     -------
@@ -299,18 +448,12 @@ def estimate_surface(
         q0,
         site=site,
         family=family,
-        initial=initial,
-        weight=weight,
-        options=options,
-        max_rounds=max_rounds,
-        key_poses=key_poses,
         direction=direction,
+        initial=initial,
+        key_poses=key_poses,
         constraints=constraints,
-        rtol=rtol,
-        loss=loss,
-        f_scale=f_scale,
+        options=options,
         callback=callback,
-        anchor_first=anchor_first,
     )
 
 
@@ -323,47 +466,40 @@ def _estimate(
     *,
     site,
     family,
-    initial,
-    weight,
-    options,
-    max_rounds,
-    key_poses,
-    direction,
-    constraints,
-    rtol,
-    loss,
-    f_scale,
-    callback,
-    anchor_first=True,
+    direction=None,
+    initial=None,
+    key_poses=None,
+    constraints=(),
+    options=None,
+    callback=None,
 ) -> SurfaceEstimate:
     """:func:`estimate_surface` with the tracking function passed in."""
+    opt = EstimateOptions() if options is None else options
+    if not isinstance(opt, EstimateOptions):
+        raise GeoTrackError(f"options must be EstimateOptions; got {type(opt).__name__}")
     sites = _sites(site, model)
-    fit_points = _fitter(family, direction, loss, f_scale)
+    d = _direction(family, direction)
+    fit_points = _fitter(family, d, opt.loss, opt.f_scale)
     q0 = model.check_qpos(q0, "q0")
-    anchor = _trajectory(q0[None], model, sites) if anchor_first else np.empty((0, 3))
+    anchored = opt.anchor > 0
+    anchor = _trajectory(q0[None], model, sites) if anchored else np.empty((0, 3))
 
     def fit(points):
-        # The first pose is known exactly, so the surface passes through the sites' frame-0
+        # The first pose is known, so the surface passes through the sites' frame-0
         # positions: they count as much as the whole tracked trajectory in every fit.
         repeats = max(1, len(points) // max(1, len(anchor)))
         return fit_points(np.concatenate([points, np.repeat(anchor, repeats, axis=0)]))
 
-    if isinstance(max_rounds, bool) or not isinstance(max_rounds, int | np.integer):
-        raise GeoTrackError(f"max_rounds must be an integer >= 1; got {max_rounds!r}")
-    if max_rounds < 1:
-        raise GeoTrackError(f"max_rounds must be >= 1; got {max_rounds}")
-    if not (np.isfinite(rtol) and 0 <= rtol < 1):
-        raise GeoTrackError(f"rtol must be in [0, 1); got {rtol!r}")
     extra = tuple(constraints)
     if not all(isinstance(c, SiteConstraint) for c in extra):
         raise GeoTrackError("constraints must be a sequence of geotrack.SiteConstraint")
-    if not (np.isfinite(weight) and weight > 0):
-        raise GeoTrackError(f"weight must be a positive number; got {weight!r}")
 
     def run(index, surface):
-        cons = extra if surface is None else extra + _constraints(surface, sites, weight)
+        cons = extra if surface is None else extra + _constraints(surface, sites, opt.weight)
         cb = None if callback is None else (lambda i: callback(index, i))
-        return track_fn(frames, camera, model, q0, constraints=cons, options=options, callback=cb)
+        return track_fn(
+            frames, camera, model, q0, constraints=cons, options=opt.tracker, callback=cb
+        )
 
     initial_track = None
     if initial is not None:
@@ -384,20 +520,69 @@ def _estimate(
             _log.warning("estimate_surface: %s", message)
             status = EstimateStatus.DEGENERATE
             return SurfaceEstimate(
-                None, initial_track, (), status, 0, source, initial_track, message
-            )
+                None, initial_track, (), status, 0, source, initial_track, message,
+                opt.method, opt.criterion,
+            )  # fmt: skip
         surface, fit_rms = first.surface, first.rms
 
+    def round_of(index, surf, result, rms, **kw):
+        dist = surf.distance(_trajectory(result.qpos, model, sites))
+        return EstimateRound(
+            index, surf, float(dist.mean()), float(dist.max()), rms, result,
+            photometric_criterion(result), **kw,
+        )  # fmt: skip
+
+    context = _Context(frames, camera, model, q0, sites, family, d, opt)
+    if opt.method == "joint":
+        rounds, status, message, terms_of = _joint(context, surface, run, round_of)
+    else:
+        rounds, status, message = _alternate(context, surface, fit_rms, fit, run, round_of)
+        terms_of = None
+    if status is not EstimateStatus.CONVERGED:
+        _log.warning("estimate_surface: %s", message)
+    key = (
+        (lambda r: r.mean_distance_m)
+        if opt.criterion == "distance"
+        else (lambda r: (np.isnan(r.photometric), r.photometric, r.mean_distance_m))
+    )
+    best = min(rounds, key=key)
+    names, cov = (), None
+    if opt.uncertainty and isinstance(model, BodyModel):
+        names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
+    return SurfaceEstimate(
+        best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
+        message, opt.method, opt.criterion, names, cov,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Context:
+    frames: object
+    camera: object
+    model: object
+    q0: np.ndarray
+    sites: tuple
+    family: str
+    direction: object
+    options: EstimateOptions
+
+    @property
+    def tracker_options(self):
+        from geotrack.tracker import TrackerOptions
+
+        return self.options.tracker or TrackerOptions()
+
+
+# -- the alternation ----------------------------------------------------------------------
+def _alternate(ctx: _Context, surface, fit_rms, fit, run, round_of):
+    """The paper's rounds: track, refit the surface to the new trajectory (module doc)."""
+    opt = ctx.options
     rounds: list[EstimateRound] = []
     status, message = EstimateStatus.MAX_ROUNDS, ""
-    for index in range(1, max_rounds + 1):
+    for index in range(1, opt.max_rounds + 1):
         result = run(index, surface)
-        points = _trajectory(result.qpos, model, sites)
-        dist = surface.distance(points)
-        rounds.append(
-            EstimateRound(index, surface, float(dist.mean()), float(dist.max()), fit_rms, result)
-        )
-        if len(rounds) > 1 and rounds[-1].mean_distance_m >= (1 - rtol) * min(
+        rounds.append(round_of(index, surface, result, fit_rms))
+        if len(rounds) > 1 and rounds[-1].mean_distance_m >= (1 - opt.rtol) * min(
             r.mean_distance_m for r in rounds[:-1]
         ):
             status = EstimateStatus.CONVERGED
@@ -406,23 +591,118 @@ def _estimate(
                 f"({rounds[-1].mean_distance_m * 1e3:.3g} mm)"
             )
             break
-        if index == max_rounds:
+        if index == opt.max_rounds:
             break
         try:
-            refit = fit(points)
+            refit = fit(_trajectory(result.qpos, ctx.model, ctx.sites))
         except DegenerateFitError as exc:
             status = EstimateStatus.DEGENERATE
-            message = f"round {index}'s trajectory gives no {family}: {exc}"
+            message = f"round {index}'s trajectory gives no {ctx.family}: {exc}"
             break
         surface, fit_rms = refit.surface, refit.rms
     if status is EstimateStatus.MAX_ROUNDS:
         message = (
-            f"trajectory-to-surface distance still decreasing after max_rounds={max_rounds} "
-            f"({rounds[-1].mean_distance_m * 1e3:.3g} mm); raise max_rounds"
+            f"trajectory-to-surface distance still decreasing after max_rounds="
+            f"{opt.max_rounds} ({rounds[-1].mean_distance_m * 1e3:.3g} mm); raise max_rounds"
         )
-    if status is not EstimateStatus.CONVERGED:
-        _log.warning("estimate_surface: %s", message)
-    best = min(rounds, key=lambda r: r.mean_distance_m)
-    return SurfaceEstimate(
-        best.surface, best.track, tuple(rounds), status, best.index, source, initial_track, message
+    return rounds, status, message
+
+
+# -- the joint estimation -----------------------------------------------------------------
+def _terms_at(ctx: _Context, chart, x, result):
+    """The shared block of the joint problem at a constrained run (joint_estimate)."""
+    from geotrack.joint_estimate import image_information, joint_terms
+    from geotrack.tracker import FrameStatus
+
+    opt, topt = ctx.options, ctx.tracker_options
+    frames = np.asarray(ctx.frames)
+    info = image_information(frames, ctx.camera, ctx.model, result.qpos, topt)
+    anchor = math.inf if math.isinf(opt.anchor) else opt.anchor * max(1, len(frames) - 1)
+    return joint_terms(
+        chart, x, ctx.model, ctx.q0, result, ctx.sites, info, opt.weight,
+        anchor=anchor, damping=topt.damping,
+        usable=lambda diag: diag.status is not FrameStatus.LOST,
+    )  # fmt: skip
+
+
+def _extent(ctx: _Context, surface) -> float:
+    """RMS extent of the frame-0 sites and the surface's scale, metres (for angles)."""
+    sizes = [getattr(surface, "radius", 0.0)]
+    for part in (surface.a, surface.b) if isinstance(surface, Curve) else (surface,):
+        sizes.append(getattr(part, "radius", 0.0))
+    p0 = _trajectory(ctx.q0[None], ctx.model, ctx.sites)
+    sizes.append(float(np.sqrt(np.mean(np.sum((p0 - p0.mean(0)) ** 2, axis=1)))))
+    return max(max(sizes), 0.1)
+
+
+def _joint(ctx: _Context, surface, run, round_of):
+    """Gauss–Newton on the shared block with steps chosen by the image (joint_estimate)."""
+    from geotrack.joint_estimate import anchor_projection, chart_for, solve_joint
+
+    opt = ctx.options
+    chart = chart_for(surface, ctx.family, ctx.direction)
+    p0 = _trajectory(ctx.q0[None], ctx.model, ctx.sites)
+    terms: dict[int, object] = {}
+    rounds: list[EstimateRound] = []
+
+    def evaluate(x):
+        result = run(len(rounds) + 1, chart.surface(x))
+        t = _terms_at(ctx, chart, x, result)
+        rounds.append(round_of(len(rounds) + 1, chart.surface(x), result, float("nan")))
+        terms[id(result)] = t
+        return result, t
+
+    def project(x):  # back onto the surfaces through frame 0's sites (a hard anchor)
+        for _ in range(3):
+            E0 = chart.jacobian(p0, x).reshape(-1, chart.k)
+            step, _ = anchor_projection(E0, chart.residuals(p0, x).reshape(-1))
+            x = x + step
+        return x
+
+    evals, why = solve_joint(
+        evaluate,
+        chart,
+        photometric_criterion,
+        extent_m=_extent(ctx, surface),
+        max_runs=opt.max_rounds,
+        tol_m=opt.tol_m,
+        max_step_m=opt.max_step_m,
+        rtol=opt.rtol,
+        project=project if math.isinf(opt.anchor) else None,
+        log=lambda m: _log.debug("estimate_surface: %s", m),
     )
+    by_track = {id(ev.track): ev for ev in evals}
+    rounds = [
+        _replace_round(r, by_track[id(r.track)]) if id(r.track) in by_track else r for r in rounds
+    ]
+    status = EstimateStatus.MAX_ROUNDS if why.startswith("max_rounds") else EstimateStatus.CONVERGED
+    if status is EstimateStatus.MAX_ROUNDS:
+        why += "; raise max_rounds"
+    chart_of = {id(r.track): (chart, by_track[id(r.track)].x) for r in rounds}
+
+    def terms_of(r):
+        return chart_of[id(r.track)][0], terms[id(r.track)]
+
+    return rounds, status, why, terms_of
+
+
+def _replace_round(r: EstimateRound, ev) -> EstimateRound:
+    return EstimateRound(
+        r.index, r.surface, r.mean_distance_m, r.max_distance_m, r.fit_rms_m, r.track,
+        r.photometric, ev.step, ev.accepted,
+    )  # fmt: skip
+
+
+def _uncertainty(ctx: _Context, best: EstimateRound, known):
+    """Parameter names and covariance at the chosen round (joint_estimate.JointTerms)."""
+    from geotrack.joint_estimate import chart_for
+
+    if known is not None:
+        chart, terms = known
+    else:
+        try:
+            chart = chart_for(best.surface, ctx.family, ctx.direction)
+        except GeoTrackError:
+            return (), None
+        terms = _terms_at(ctx, chart, np.zeros(chart.k), best.track)
+    return tuple(chart.names), terms.covariance

@@ -19,7 +19,7 @@ from scipy.optimize import least_squares
 
 import geotrack
 from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
-from geotrack.estimate import EstimateStatus, _estimate, estimate_surface
+from geotrack.estimate import EstimateOptions, EstimateStatus, _estimate, estimate_surface
 from geotrack.fitting import DegenerateFitError
 from tests.geotrack.conftest import ARM_Q0, render_clip
 
@@ -99,22 +99,20 @@ def _angle_deg(a, b):
     return np.degrees(np.arccos(np.clip(abs(a @ b), 0, 1)))
 
 
+_INPUTS = ("site", "family", "direction", "initial", "key_poses", "constraints", "callback")
+
+
 def _run(tracker, body, **kw):
-    base = dict(
-        initial=None,
-        weight=1.0,
-        options=None,
-        max_rounds=10,
-        key_poses=None,
-        direction=None,
-        constraints=(),
-        rtol=0.01,
-        loss="soft_l1",
-        f_scale=0.01,
-        callback=None,
+    """The alternation (criterion "distance", as the paper) with the fake tracker; keyword
+    arguments are inputs of estimate_surface or EstimateOptions fields."""
+    inputs = {k: v for k, v in kw.items() if k in _INPUTS}
+    opts = dict(method="alternation", criterion="distance", weight=1.0, max_rounds=10)
+    opts.update({k: v for k, v in kw.items() if k not in _INPUTS})
+    if opts.pop("anchor_first", True) is False:
+        opts["anchor"] = 0.0
+    return _estimate(
+        tracker, FRAMES, None, body, tracker.truth[0], options=EstimateOptions(**opts), **inputs
     )
-    base.update(kw)
-    return _estimate(tracker, FRAMES, None, body, tracker.truth[0], **base)
 
 
 def test_wrong_initial_plane_converges_to_the_true_one():
@@ -282,7 +280,7 @@ def test_bad_arguments_are_named():
         _run(fake, body, site="foot", family="circle", initial=TRUE_PLANE)
     with pytest.raises(GeoTrackError, match="initial must be a Sphere"):
         _run(fake, body, site="foot", family="sphere", initial=TRUE_PLANE)
-    with pytest.raises(GeoTrackError, match="max_rounds must be >= 1"):
+    with pytest.raises(GeoTrackError, match="max_rounds must be an integer >= 1"):
         _run(fake, body, site="foot", family="plane", max_rounds=0)
     with pytest.raises(GeoTrackError, match="weight must be a positive number"):
         _run(fake, body, site="foot", family="plane", weight=-1)
@@ -299,8 +297,12 @@ def test_public_function_calls_geotrack_track(monkeypatch):
     body = PointBody({"foot": [0, 0, 0]})
     fake = FakeTracker(body, _on_plane(TRUE_PLANE))
     monkeypatch.setattr(geotrack, "track", fake)
-    est = estimate_surface(FRAMES, None, body, fake.truth[0], site="foot", family="plane")
+    opts = EstimateOptions(method="alternation")
+    est = estimate_surface(
+        FRAMES, None, body, fake.truth[0], site="foot", family="plane", options=opts
+    )
     assert len(fake.calls) == 1 + len(est.rounds)
+    assert est.method == "alternation" and est.criterion == "photometric"
     assert isinstance(est.surface, Plane) and not isinstance(est.surface, Sphere)
 
 

@@ -1,0 +1,559 @@
+"""Joint estimation of the motion and a shared constraint surface (paper, section 3).
+
+The unknowns are the poses ``q_t`` of every frame and the parameters ``θ`` of one surface
+shared by all frames. The objective, in the tracker's units (every term divided by the
+frame's pixel-block scale ``s_t²``, see :mod:`geotrack.fusion`), is
+
+    F(θ) = Σ_t min_{q_t} [ E_t(q_t) + w² |e(p_t(q_t), θ)|² ]  +  a w² |e(p_0, θ)|²
+
+with ``E_t`` the image residual of the eq. (4) rows of frame t, ``e`` the signed distances
+of the constrained sites from the surface (one per surface; two for a circle, the
+cylinder and the plane) and ``w`` the constraint weight: the constraint as soft rows on the
+shared parameters. Frame 0's pose is given, so its sites enter with no pose to move and a
+weight ``a`` (the anchor). The problem is block-arrow: each pose block couples only with
+the surface block.
+
+**How it is solved.** The inner minimisations over ``q_t`` are the tracker's constrained
+solves (eq. 9): one tracking run with the surface ``θ`` gives every ``q_t(θ)``. The outer
+problem in ``θ`` is solved by Gauss–Newton on the surface block after eliminating the pose
+blocks (the Schur complement):
+
+- **Gradient (exact).** At the tracker's optimum the image and constraint forces balance,
+  so by the envelope theorem ``∇F = Σ_t w² E_tᵀ e_t (+ anchor)``, with ``E_t = ∂e/∂θ`` at
+  the tracked site positions: it needs only the constrained track.
+- **Curvature (Schur complement).** Linearising the image term of frame t about ``q_t`` as
+  ``½ δᵀ M_t δ`` (``M_t = AᵀA / ‖A‖²_F``, the normalised pixel normal matrix at the tracked
+  pose) and the constraint as ``e + C_t δ + E_t Δθ`` (``C_t = nᵀ J``, eq. 8), eliminating
+  ``δ`` leaves ``S = Σ_t E_tᵀ P_t E_t``, ``P_t = w² I − w⁴ C_t H_t⁻¹ C_tᵀ =
+  (w⁻² I + C_t M_t⁻¹ C_tᵀ)⁻¹``, ``H_t = M_t + w² C_tᵀ C_t``. A frame whose image pins the
+  site along the surface normal (small ``C M⁻¹ Cᵀ``) counts fully; one that hardly sees it
+  (depth) counts little.
+
+The alternation of :mod:`geotrack.estimate` (track, refit the surface to the trajectory)
+takes the same gradient but the curvature ``Σ_t w² E_tᵀ E_t``, as if the poses did not
+respond to the surface: its steps are too short by the factor ``1 + w² C M⁻¹ Cᵀ``, which
+is why it crawls (measured on the door, seed 7: the hinge 81 → 63 mm off over ten rounds,
+each still "improving"). The Schur step is a Newton step of the true objective.
+
+The image term is not quadratic over centimetres — the per-body key frames are taken at the
+run's own poses, so the reference partly follows a wrong surface — and the Schur curvature
+over-estimates the curvature on one side. Each Newton direction is therefore followed by a
+line search on the directional derivative ``φ(α) = dᵀ ∇F(θ + α d)``, which needs only
+gradients: extrapolate (secant, at most ``expand`` times the step) while ``φ`` stays well
+below zero, interpolate once when it changes sign. Every evaluation is one tracking run.
+
+**Stopping and choice.** The iteration stops when the Newton step falls below ``tol``
+(metres, angles times the trajectory's extent) or after ``max_rounds`` runs. The surface
+returned is chosen among the evaluated ones by a criterion that sees the image (see
+:class:`geotrack.estimate.EstimateOptions`), not by the trajectory-to-surface distance.
+
+**Uncertainty.** ``S`` is the normal matrix of the shared block; the covariance reported is
+``σ̂² S⁻¹`` with ``σ̂²`` the profile's residual per degree of freedom. It treats the
+residuals as independent; a track's errors are correlated over frames, so it is a lower
+bound (measured: see docs/section3.md).
+
+Nothing here reads ground truth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from geotrack.body_model import BodyModel
+from geotrack.camera import Camera
+from geotrack.errors import GeoTrackError
+from geotrack.gradients import brightness, inside, sample, smooth, spatial_gradients
+from geotrack.rows import gradient_vectors, pixel_rows
+from geotrack.surfaces import Curve, Cylinder, Plane, Sphere, _unit
+from geotrack.visibility import ModelRenderer, eroded_labels
+
+__all__ = [
+    "Chart",
+    "chart_for",
+    "image_information",
+    "JointTerms",
+    "joint_terms",
+    "anchor_projection",
+    "JointEvaluation",
+    "newton_length",
+    "solve_joint",
+]
+
+
+# -- charts: the surface parameters ---------------------------------------------------------
+def _basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors completing the unit vector ``n`` to a right-handed basis."""
+    helper = np.eye(3)[np.argmin(np.abs(n))]
+    e1 = np.cross(n, helper)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(n, e1)
+
+
+def _tilt(n0, e1, e2, a, b) -> np.ndarray:
+    n = n0 + a * e1 + b * e2
+    return n / np.linalg.norm(n)
+
+
+class Chart:
+    """Local coordinates ``x`` (k,) of a family's surfaces about a reference surface
+    (``x = 0``). Lengths are metres; direction coordinates are tangent-plane offsets of a
+    unit vector (radians to first order).
+
+    Attributes
+    ----------
+    names : tuple of str
+        One name per coordinate.
+    angular : ndarray of shape (k,), bool
+        Coordinates that are directions (scaled by the trajectory's extent when compared
+        with lengths).
+    """
+
+    names: tuple[str, ...] = ()
+
+    def __init__(self):
+        self.k = len(self.names)
+        self.angular = np.array([n.startswith("tilt") for n in self.names])
+
+    def surface(self, x):
+        raise NotImplementedError
+
+    def residuals(self, points, x) -> np.ndarray:
+        """Signed distances (N, m) of points (N, 3) from ``surface(x)``: m = 2 for a
+        circle (cylinder, plane), else 1."""
+        s = self.surface(x)
+        parts = (s.a, s.b) if isinstance(s, Curve) else (s,)
+        return np.stack([p.signed_distance(points) for p in parts], axis=1)
+
+    def jacobian(self, points, x, eps: float = 1e-6) -> np.ndarray:
+        """``∂ residuals / ∂ x`` (N, m, k), central differences."""
+        cols = []
+        for j in range(self.k):
+            h = np.zeros(self.k)
+            h[j] = eps
+            cols.append((self.residuals(points, x + h) - self.residuals(points, x - h)) / (2 * eps))
+        return np.stack(cols, axis=2)
+
+
+class _PlaneChart(Chart):
+    def __init__(self, plane: Plane, direction=None):
+        self.n0, self.d0 = plane.normal, plane.offset
+        self.fixed = direction is not None
+        self.names = ("offset",) if self.fixed else ("tilt_1", "tilt_2", "offset")
+        self.e1, self.e2 = _basis(self.n0)
+        super().__init__()
+
+    def surface(self, x):
+        if self.fixed:
+            return Plane(self.n0, self.d0 + x[0])
+        return Plane(_tilt(self.n0, self.e1, self.e2, x[0], x[1]), self.d0 + x[2])
+
+
+class _SphereChart(Chart):
+    names = ("center_x", "center_y", "center_z", "radius")
+
+    def __init__(self, sphere: Sphere):
+        self.c0, self.r0 = sphere.center, sphere.radius
+        super().__init__()
+
+    def surface(self, x):
+        return Sphere(self.c0 + x[:3], abs(self.r0 + x[3]))
+
+
+class _CylinderChart(Chart):
+    names = ("tilt_1", "tilt_2", "axis_1", "axis_2", "radius")
+
+    def __init__(self, cylinder: Cylinder):
+        self.a0, self.p0, self.r0 = cylinder.axis, cylinder.point, cylinder.radius
+        self.e1, self.e2 = _basis(self.a0)
+        super().__init__()
+
+    def surface(self, x):
+        a = _tilt(self.a0, self.e1, self.e2, x[0], x[1])
+        return Cylinder(self.p0 + x[2] * self.e1 + x[3] * self.e2, a, abs(self.r0 + x[4]))
+
+
+class _CircleChart(Chart):
+    """Circle = Curve(Cylinder(c, n, r), Plane(n, nᵀc)): centre in the plane (2), height
+    (1), radius (1), and the normal's tilt (2) unless it is known."""
+
+    def __init__(self, curve: Curve, direction=None):
+        cyl, plane = curve.a, curve.b
+        self.n0 = cyl.axis if direction is None else _unit(direction, "direction")
+        self.fixed = direction is not None
+        self.e1, self.e2 = _basis(self.n0)
+        self.c0 = cyl.point - (cyl.point @ self.n0) * self.n0  # in-plane part
+        self.h0, self.r0 = float(plane.offset * (plane.normal @ self.n0)), cyl.radius
+        names = ("center_1", "center_2", "height", "radius")
+        self.names = names if self.fixed else (*names, "tilt_1", "tilt_2")
+        super().__init__()
+
+    def surface(self, x):
+        c = self.c0 + x[0] * self.e1 + x[1] * self.e2 + (self.h0 + x[2]) * self.n0
+        n = self.n0 if self.fixed else _tilt(self.n0, self.e1, self.e2, x[4], x[5])
+        return Curve(Cylinder(c, n, abs(self.r0 + x[3])), Plane.through(c, n))
+
+
+def chart_for(surface, family: str, direction=None) -> Chart:
+    """The chart of ``family`` about ``surface`` (its parameters are ``x = 0``).
+
+    ``direction`` (a known normal of a plane or of a circle's plane) is held fixed; a
+    cylinder's axis is always estimated.
+    """
+    if family == "plane":
+        return _PlaneChart(surface, direction)
+    if family == "sphere":
+        return _SphereChart(surface)
+    if family == "cylinder":
+        return _CylinderChart(surface)
+    if family == "circle":
+        return _CircleChart(surface, direction)
+    raise GeoTrackError(f"no chart for family {family!r}")
+
+
+# -- the image side: normalised pixel normal matrices ---------------------------------------
+def image_information(frames, camera: Camera, model: BodyModel, qpos, options) -> np.ndarray:
+    """Normalised pixel normal matrices ``AᵀA / ‖A‖²_F`` (T, n_dofs, n_dofs) of the eq. (4)
+    rows of each frame at the pose ``qpos[t]``.
+
+    The rows are built as the tracker builds them (model points from a segmentation +
+    depth render at the pose, eroded by ``options.erosion_px``, thinned on a grid to about
+    ``options.max_points`` with at least ``options.min_body_points`` per body; image
+    gradients of the frame smoothed by ``options.smoothing_sigma``), at full resolution and
+    with unit robust weights. Divided by the Frobenius norm of the pixel block, as the
+    tracker scales its constraint rows, so ``M`` and ``w² CᵀC`` share units. Frames where
+    the model covers no pixel get a zero matrix.
+    """
+    frames = np.asarray(frames)
+    n = model.n_dofs
+    out = np.zeros((len(qpos), n, n))
+    renderer = ModelRenderer(model, camera)
+    bodies_of = model.model.geom_bodyid
+    try:
+        for t, q in enumerate(qpos):
+            geom, depth = renderer.geoms_and_depth(q)
+            keep = eroded_labels(geom, options.erosion_px)
+            v, u = np.nonzero(keep)
+            if len(v) == 0:
+                continue
+            b = bodies_of[geom[v, u]].astype(int)
+            grid = max(options.point_stride, int(np.ceil(np.sqrt(len(v) / options.max_points))))
+            counts = np.bincount(b)
+            spacing = np.full(len(counts), grid)
+            if options.min_body_points > 0:
+                fit = np.floor(np.sqrt(counts / options.min_body_points)).astype(int)
+                spacing = np.clip(fit, 1, grid)
+            sel = (u % spacing[b] == 0) & (v % spacing[b] == 0)
+            v, u, b = v[sel], u[sel], b[sel]
+            order = np.argsort(b, kind="stable")
+            v, u, b = v[order], u[order], b[order]
+            uv = np.stack([u, v], 1).astype(float)
+            pc = camera.backproject(uv, depth[v, u].astype(float))
+            pw = (pc - camera.t) @ camera.R
+            image = smooth(brightness(frames[t]), options.smoothing_sigma)
+            ex, ey = spatial_gradients(image)
+            ok = inside(uv, camera.width, camera.height)
+            s = sample(np.dstack([ex, ey]), uv) * ok[:, None]
+            G = gradient_vectors(camera, pc, s[:, 0], s[:, 1])
+            xpos, _, jacp, jacr = model.body_jacobians(q)
+            A = pixel_rows(G, camera.R, b, pw, xpos, jacp, jacr)
+            M = A.T @ A
+            tr = np.trace(M)
+            if tr > 0:
+                out[t] = M / tr
+    finally:
+        renderer.close()
+    return out
+
+
+# -- the shared block ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointTerms:
+    """The surface block of the joint problem at one constrained track.
+
+    Attributes
+    ----------
+    gradient : ndarray of shape (k,)
+        ``∇F`` in the chart's coordinates (frames and a soft anchor).
+    schur : ndarray of shape (k, k)
+        ``S``, the surface block after eliminating the poses: the normal matrix of the
+        shared parameters (frames and a soft anchor).
+    newton : ndarray of shape (k,)
+        The Gauss–Newton step of the surface parameters: ``−S⁻¹ ∇F``, or with a hard
+        anchor the step that puts frame 0's sites on the surface and minimises the
+        quadratic model in the remaining directions.
+    basis : ndarray of shape (k, k')
+        Directions the data estimate (the null space of the anchor rows when the anchor is
+        hard, else the identity).
+    chi2 : float
+        The profile's residual ``Σ_t w² eᵀ(I + w² C M⁻¹ Cᵀ) e`` (the image-implied
+        distances, weighted as in ``S``).
+    dof : int
+        Rows minus estimated parameters.
+    n_frames : int
+        Frames used (frames the ``usable`` test rejects are left out).
+    """
+
+    gradient: np.ndarray
+    schur: np.ndarray
+    newton: np.ndarray
+    basis: np.ndarray
+    chi2: float
+    dof: int
+    n_frames: int
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """``σ̂² Z (Zᵀ S Z)⁻¹ Zᵀ`` (k, k), ``σ̂² = chi2 / dof``, Z = ``basis``: the
+        covariance of the parameters if the residuals were independent (module doc)."""
+        Z = self.basis
+        sigma2 = self.chi2 / max(self.dof, 1)
+        return sigma2 * Z @ np.linalg.pinv(Z.T @ self.schur @ Z) @ Z.T
+
+
+def _active_dofs(model: BodyModel, active_limits) -> np.ndarray:
+    """(n_dofs,) bool: dofs of the joints a solve held on a limit."""
+    mask = np.zeros(model.n_dofs, bool)
+    if not active_limits:
+        return mask
+    jnt = np.asarray(model.model.dof_jntid)[model.dof_indices]
+    names = np.array([model.joint_names[j] for j in jnt])
+    return np.isin(names, list(active_limits))
+
+
+def _solve(S, g) -> np.ndarray:
+    try:
+        return np.linalg.solve(S, g)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(S, g, rcond=None)[0]
+
+
+def anchor_projection(E0: np.ndarray, e0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-norm step that zeroes the linearised anchor rows ``e0 + E0 d`` and an
+    orthonormal basis (k, k') of the directions that leave them unchanged."""
+    u, sv, vt = np.linalg.svd(E0, full_matrices=True)
+    rank = int(np.sum(sv > 1e-9 * max(sv.max(initial=0.0), 1e-300)))
+    d = -vt[:rank].T @ ((u[:, :rank].T @ e0) / sv[:rank])
+    return d, vt[rank:].T
+
+
+def joint_terms(
+    chart: Chart,
+    x: np.ndarray,
+    model: BodyModel,
+    q0,
+    track,
+    sites,
+    information: np.ndarray,
+    weight: float,
+    *,
+    anchor: float,
+    damping: float,
+    usable: Callable | None = None,
+) -> JointTerms:
+    """Gradient, Schur complement and Newton step of the surface block at a track.
+
+    Parameters
+    ----------
+    chart, x : the surface ``chart.surface(x)`` the track was made with
+    model : BodyModel
+    q0 : ndarray of shape (nq,), the given first pose (its sites are the anchor)
+    track : TrackResult of a run with that surface at ``weight``
+    sites : sequence of str
+    information : ndarray of shape (T, n, n), from :func:`image_information`
+    weight : float, the constraint weight of the run
+    anchor : float
+        Weight of frame 0's rows relative to one frame's; ``inf``: frame 0's sites lie on
+        the surface exactly (the Newton step keeps them there).
+    damping : float, relative damping of the pose blocks (as the tracker's)
+    usable : callable(diagnostics) -> bool, optional; frames for which it is False are
+        left out (default: every frame)
+    """
+    w2 = weight**2
+    k = chart.k
+    g = np.zeros(k)
+    S = np.zeros((k, k))
+    chi2, rows, used = 0.0, 0, 0
+    surface = chart.surface(x)
+    for t in range(1, len(track.qpos)):
+        diag = track.diagnostics[t]
+        if usable is not None and not usable(diag):
+            continue
+        p, jac = model.site_jacobians(track.qpos[t], sites)
+        e = chart.residuals(p, x).reshape(-1)
+        E = chart.jacobian(p, x).reshape(-1, k)
+        A, _ = surface.linear_rows(p)  # (n_sites, m, 3): the rows of eq. (8)
+        C = np.einsum("smi,sin->smn", A, jac).reshape(-1, model.n_dofs)
+        free = ~_active_dofs(model, diag.active_limits)
+        C = C[:, free]
+        M = information[t][np.ix_(free, free)]
+        nf = int(free.sum())
+        H = M + w2 * C.T @ C
+        mu = damping * np.trace(H) / max(nf, 1)
+        try:
+            X = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H + mu * np.eye(nf)), C.T)
+            Y = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M + mu * np.eye(nf)), C.T)
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        P = w2 * np.eye(len(e)) - w2 * w2 * C @ X
+        g += w2 * E.T @ e
+        S += E.T @ P @ E
+        chi2 += w2 * float(e @ (e + w2 * (C @ Y) @ e))
+        rows += len(e)
+        used += 1
+    p0 = model.site_positions(q0, sites)
+    E0 = chart.jacobian(p0, x).reshape(-1, k)
+    e0 = chart.residuals(p0, x).reshape(-1)
+    if np.isinf(anchor):
+        d0, Z = anchor_projection(E0, e0)
+        if Z.shape[1]:
+            dz = -_solve(Z.T @ S @ Z, Z.T @ (g + S @ d0))
+            newton = d0 + Z @ dz
+        else:
+            newton = d0
+    else:
+        g = g + anchor * w2 * E0.T @ e0
+        S = S + anchor * w2 * E0.T @ E0
+        Z = np.eye(k)
+        newton = -_solve(S, g)
+    return JointTerms(g, S, newton, Z, chi2, rows - Z.shape[1], used)
+
+
+# -- the outer iteration ------------------------------------------------------------------
+@dataclass(frozen=True)
+class JointEvaluation:
+    """One tracking run of the joint iteration at ``chart.surface(x)``."""
+
+    x: np.ndarray
+    surface: object
+    track: object
+    terms: JointTerms
+    step: float
+    """``|newton|`` in metres (angles times the extent), the remaining Newton step."""
+    accepted: bool
+
+
+def newton_length(chart: Chart, step: np.ndarray, extent_m: float) -> float:
+    """Largest component of a chart step in metres (direction coordinates × extent)."""
+    return float(np.max(np.abs(np.where(chart.angular, extent_m, 1.0) * step), initial=0.0))
+
+
+def solve_joint(
+    evaluate: Callable[[np.ndarray], tuple[object, JointTerms]],
+    chart: Chart,
+    merit: Callable[[object], float],
+    *,
+    extent_m: float,
+    max_runs: int,
+    tol_m: float,
+    max_step_m: float,
+    rtol: float = 0.0,
+    expand: float = 4.0,
+    project: Callable[[np.ndarray], np.ndarray] | None = None,
+    log: Callable[[str], None] | None = None,
+) -> tuple[list[JointEvaluation], str]:
+    """Gauss–Newton directions on the surface block, steps chosen by the image (module doc).
+
+    ``evaluate(x)`` tracks with ``chart.surface(x)`` and returns ``(track, terms)``;
+    ``merit(track)`` is the photometric criterion (lower is better); ``project(x)``, if
+    given, maps a trial point back onto the surfaces through frame 0's sites (a hard
+    anchor). Each iteration follows the Newton direction ``d``: ``α = 1``, then ``expand``
+    times further while the merit falls (at most ``max_step_m`` per trial), or ``α = ¼``
+    when the first trial is worse; then one parabolic step through the best three points.
+    Stops when the Newton step is below ``tol_m``, when an iteration improves the merit by
+    less than ``rtol`` (relative), or after ``max_runs`` runs. Returns every evaluation in
+    order and the reason it stopped.
+    """
+    evals: list[JointEvaluation] = []
+
+    def run(x, accepted=False):
+        if project is not None:
+            x = project(x)
+        track, terms = evaluate(x)
+        ev = JointEvaluation(
+            x.copy(),
+            chart.surface(x),
+            track,
+            terms,
+            newton_length(chart, terms.newton, extent_m),
+            accepted,
+        )
+        evals.append(ev)
+        return ev
+
+    def say(msg):
+        if log is not None:
+            log(msg)
+
+    def line_search(current, f_cur, d):
+        """Best (evaluation, merit) along ``current.x + α d``, α > 0 (None if no gain)."""
+        length = newton_length(chart, d, extent_m)
+        a_max = max_step_m / max(length, 1e-300)  # largest α per trial
+        points = [(0.0, f_cur, current)]
+        alpha = min(1.0, a_max)
+        while len(evals) < max_runs:
+            trial = run(current.x + alpha * d)
+            f = merit(trial.track)
+            points.append((alpha, f, trial))
+            say(f"  line search: alpha {alpha:.3g} ({alpha * length * 1e3:.3g} mm), merit {f:.6g}")
+            if f < min(p[1] for p in points[:-1]):  # still improving: go further
+                alpha = alpha + min(alpha * (expand - 1), a_max)
+                continue
+            if len(points) == 2 and len(evals) < max_runs:  # the first trial is worse
+                alpha *= 0.25
+                trial = run(current.x + alpha * d)
+                points.append((alpha, merit(trial.track), trial))
+                say(f"  line search: alpha {alpha:.3g}, merit {points[-1][1]:.6g}")
+            break
+        points.sort(key=lambda p: p[0])
+        i = min(range(len(points)), key=lambda j: points[j][1])
+        if 0 < i < len(points) - 1 and len(evals) < max_runs:
+            (a0, f0, _), (a1, f1, _), (a2, f2, _) = points[i - 1 : i + 2]
+            den = (a1 - a0) * (f1 - f2) - (a1 - a2) * (f1 - f0)
+            if den > 0:
+                a_par = a1 - 0.5 * ((a1 - a0) ** 2 * (f1 - f2) - (a1 - a2) ** 2 * (f1 - f0)) / den
+                if a0 < a_par < a2 and abs(a_par - a1) > 0.1 * (a2 - a0):
+                    trial = run(current.x + a_par * d)
+                    points.append((a_par, merit(trial.track), trial))
+                    say(f"  line search: parabola alpha {a_par:.3g}, merit {points[-1][1]:.6g}")
+        _, f_best, best = min(points, key=lambda p: p[1])
+        return (None, f_cur) if best is current else (best, f_best)
+
+    def directions(terms):
+        """The Newton step, then the 1-D Newton steps along the principal axes of the
+        surface block (least determined first)."""
+        out = [terms.newton]
+        Z = terms.basis
+        if Z.shape[1] > 1:
+            vals, vecs = np.linalg.eigh(Z.T @ terms.schur @ Z)
+            for j in np.argsort(vals):
+                v = Z @ vecs[:, j]
+                out.append(-(v @ terms.gradient) / max(vals[j], 1e-300) * v)
+        return out
+
+    current = run(np.zeros(chart.k), accepted=True)
+    f_cur = merit(current.track)
+    while True:
+        if current.step < tol_m:
+            return evals, f"converged: Newton step {current.step * 1e3:.3g} mm < tol"
+        if len(evals) >= max_runs:
+            return evals, f"max_rounds={max_runs} runs, Newton step {current.step * 1e3:.3g} mm"
+        f_start = f_cur
+        for d in directions(current.terms):
+            if len(evals) >= max_runs or newton_length(chart, d, extent_m) < 0.1 * tol_m:
+                continue
+            best, f_best = line_search(current, f_cur, d)
+            if best is None:
+                continue
+            k = next(j for j, ev in enumerate(evals) if ev is best)
+            evals[k] = JointEvaluation(
+                best.x, best.surface, best.track, best.terms, best.step, True
+            )
+            current, f_cur = evals[k], f_best
+            say(f"step to x = {np.round(current.x * 1e3, 3)}, merit {f_cur:.6g}")
+        gain = (f_start - f_cur) / max(abs(f_start), 1e-300)
+        if gain <= rtol and len(evals) < max_runs:
+            return evals, f"the image criterion improved by {gain:.2%} <= rtol in a cycle"
