@@ -130,6 +130,13 @@ class EstimateOptions:
         frames (1: as much as the whole trajectory); ``inf`` (default): the surface passes
         through frame 0's sites exactly, as the tracker takes ``q0`` as exact. The start
         fits always use 1 (or 0 if ``anchor`` is 0).
+    photometric_tie : float
+        Photometric residuals within this fraction of each other are equal (the image
+        cannot tell them apart): the joint line search then takes the step its quadratic
+        model asks for, and the choice among rounds falls to the smallest Newton step.
+        Measured (dev seeds): surfaces within 1–15 mm of each other differ by up to 0.05 %
+        on the test arm at 320x240 and by up to 0.5 % on the door at 640x480 (seed 0), in
+        no consistent order; a circle 20 mm off the door's (seed 7) costs 4.5 %.
     loss, f_scale
         Robust loss and its scale in metres for the surface fits (:mod:`geotrack.fitting`).
     uncertainty : bool
@@ -146,6 +153,7 @@ class EstimateOptions:
     tol_m: float = 2e-4
     max_step_m: float = 0.03
     anchor: float = math.inf
+    photometric_tie: float = 5e-3
     loss: str = "soft_l1"
     f_scale: float = 0.01
     uncertainty: bool = True
@@ -165,6 +173,10 @@ class EstimateOptions:
             raise GeoTrackError(f"EstimateOptions.max_rounds must be an integer >= 1; got {m!r}")
         if not (np.isfinite(self.rtol) and 0 <= self.rtol < 1):
             raise GeoTrackError(f"EstimateOptions.rtol must be in [0, 1); got {self.rtol!r}")
+        if not (isinstance(self.photometric_tie, int | float) and 0 <= self.photometric_tie < 1):
+            raise GeoTrackError(
+                f"EstimateOptions.photometric_tie must be in [0, 1); got {self.photometric_tie!r}"
+            )
         for name in ("weight", "tol_m", "max_step_m"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
@@ -540,12 +552,7 @@ def _estimate(
         terms_of = None
     if status is not EstimateStatus.CONVERGED:
         _log.warning("estimate_surface: %s", message)
-    key = (
-        (lambda r: r.mean_distance_m)
-        if opt.criterion == "distance"
-        else (lambda r: (np.isnan(r.photometric), r.photometric, r.mean_distance_m))
-    )
-    best = min(rounds, key=key)
+    best = _choose(rounds, opt)
     names, cov = (), None
     if opt.uncertainty and isinstance(model, BodyModel):
         names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
@@ -553,6 +560,24 @@ def _estimate(
         best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
         message, opt.method, opt.criterion, names, cov,
     )  # fmt: skip
+
+
+def _choose(rounds, opt: EstimateOptions) -> EstimateRound:
+    """The round ``opt.criterion`` picks. "photometric": the lowest photometric residual;
+    residuals within ``opt.photometric_tie`` (relative) of it are equal, and among those the
+    round with the smallest Newton step wins (the joint method; the smallest distance for
+    the alternation, which has none). Runs without diagnostics fall back to the distance."""
+    if opt.criterion == "distance" or not any(np.isfinite(r.photometric) for r in rounds):
+        return min(rounds, key=lambda r: r.mean_distance_m)
+    f_min = np.nanmin([r.photometric for r in rounds])
+    tied = [r for r in rounds if r.photometric <= f_min * (1 + opt.photometric_tie)]
+    return min(
+        tied,
+        key=lambda r: (
+            r.newton_step_m if np.isfinite(r.newton_step_m) else np.inf,
+            r.mean_distance_m,
+        ),
+    )
 
 
 @dataclass(frozen=True)
@@ -668,6 +693,7 @@ def _joint(ctx: _Context, surface, run, round_of):
         tol_m=opt.tol_m,
         max_step_m=opt.max_step_m,
         rtol=opt.rtol,
+        tie=opt.photometric_tie,
         project=project if math.isinf(opt.anchor) else None,
         log=lambda m: _log.debug("estimate_surface: %s", m),
     )

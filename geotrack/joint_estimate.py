@@ -451,6 +451,7 @@ def solve_joint(
     tol_m: float,
     max_step_m: float,
     rtol: float = 0.0,
+    tie: float = 0.0,
     expand: float = 4.0,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
     log: Callable[[str], None] | None = None,
@@ -463,9 +464,11 @@ def solve_joint(
     anchor). Each iteration follows the Newton direction ``d``: ``α = 1``, then ``expand``
     times further while the merit falls (at most ``max_step_m`` per trial), or ``α = ¼``
     when the first trial is worse; then one parabolic step through the best three points.
-    Stops when the Newton step is below ``tol_m``, when an iteration improves the merit by
-    less than ``rtol`` (relative), or after ``max_runs`` runs. Returns every evaluation in
-    order and the reason it stopped.
+    A cycle is the Newton direction, then the 1-D Newton steps along the principal axes of
+    the surface block (least determined first). Merits within the relative ``tie`` count as
+    equal (the longest step among them is taken). Stops when the Newton step is below
+    ``tol_m``, when a cycle improves the merit by no more than ``rtol`` (relative), or
+    after ``max_runs`` runs. Returns every evaluation in order and the reason it stopped.
     """
     evals: list[JointEvaluation] = []
 
@@ -489,7 +492,10 @@ def solve_joint(
             log(msg)
 
     def line_search(current, f_cur, d):
-        """Best (evaluation, merit) along ``current.x + α d``, α > 0 (None if no gain)."""
+        """Best (evaluation, merit) along ``current.x + α d``, α > 0 (None if no gain).
+
+        Merits within the relative ``tie`` of each other are equal: the image cannot tell
+        them apart, and the step the quadratic model asks for is taken."""
         length = newton_length(chart, d, extent_m)
         a_max = max_step_m / max(length, 1e-300)  # largest α per trial
         points = [(0.0, f_cur, current)]
@@ -499,11 +505,11 @@ def solve_joint(
             f = merit(trial.track)
             points.append((alpha, f, trial))
             say(f"  line search: alpha {alpha:.3g} ({alpha * length * 1e3:.3g} mm), merit {f:.6g}")
-            if f < min(p[1] for p in points[:-1]):  # still improving: go further
+            if f < min(p[1] for p in points[:-1]) * (1 - tie):  # clearly better: go further
                 alpha = alpha + min(alpha * (expand - 1), a_max)
                 continue
-            if len(points) == 2 and len(evals) < max_runs:  # the first trial is worse
-                alpha *= 0.25
+            if len(points) == 2 and f > f_cur * (1 + tie) and len(evals) < max_runs:
+                alpha *= 0.25  # the first trial is clearly worse: one shorter step
                 trial = run(current.x + alpha * d)
                 points.append((alpha, merit(trial.track), trial))
                 say(f"  line search: alpha {alpha:.3g}, merit {points[-1][1]:.6g}")
@@ -513,14 +519,16 @@ def solve_joint(
         if 0 < i < len(points) - 1 and len(evals) < max_runs:
             (a0, f0, _), (a1, f1, _), (a2, f2, _) = points[i - 1 : i + 2]
             den = (a1 - a0) * (f1 - f2) - (a1 - a2) * (f1 - f0)
-            if den > 0:
+            if den > 0 and min(f0, f2) > f1 * (1 + tie):
                 a_par = a1 - 0.5 * ((a1 - a0) ** 2 * (f1 - f2) - (a1 - a2) ** 2 * (f1 - f0)) / den
                 if a0 < a_par < a2 and abs(a_par - a1) > 0.1 * (a2 - a0):
                     trial = run(current.x + a_par * d)
                     points.append((a_par, merit(trial.track), trial))
                     say(f"  line search: parabola alpha {a_par:.3g}, merit {points[-1][1]:.6g}")
-        _, f_best, best = min(points, key=lambda p: p[1])
-        return (None, f_cur) if best is current else (best, f_best)
+        f_best = min(p[1] for p in points)
+        tied = [p for p in points if p[1] <= f_best * (1 + tie)]
+        _, f_chosen, best = max(tied, key=lambda p: p[0])  # the longest step among equals
+        return (None, f_cur) if best is current else (best, f_chosen)
 
     def directions(terms):
         """The Newton step, then the 1-D Newton steps along the principal axes of the
