@@ -182,13 +182,15 @@ def _write_rounds(out: Path, scene: str, results) -> Path:
     for method, g in first.groupby("method", sort=False):
         axes[0].plot(g["round"], g["distance_mm"], marker="o", label=method)
         for c in err_cols:
-            axes[1].plot(g["round"], g[c], marker="o", label=f"{method}: {c}")
+            line = axes[1].plot(g["round"], g[c], marker="o", label=f"{method}: {c}")[0]
+            chosen = g[g["best"].astype(bool)]  # the round the method returned
+            axes[1].plot(chosen["round"], chosen[c], "*", ms=12, color=line.get_color())
     axes[0].set_ylabel("trajectory-to-surface distance (mm)")
-    axes[1].set_ylabel("surface error vs truth (deg or mm)")
+    axes[1].set_ylabel("surface error vs truth (deg or mm; * = returned)")
     if _spans_decades(table[err_cols].to_numpy().ravel()):
         axes[1].set_yscale("log")
     for ax in axes:
-        ax.set_xlabel("round")
+        ax.set_xlabel("round (one constrained tracking run each)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6)
     fig.suptitle(f"{scene}: section-3 surface estimation per round", fontsize=9)

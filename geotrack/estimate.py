@@ -74,6 +74,7 @@ __all__ = [
     "METHODS",
     "CRITERIA",
     "estimate_surface",
+    "photometric_criterion",
 ]
 
 _log = logging.getLogger(__name__)

@@ -19,9 +19,17 @@ from scipy.optimize import least_squares
 
 import geotrack
 from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
-from geotrack.estimate import EstimateOptions, EstimateStatus, _estimate, estimate_surface
+from geotrack.estimate import (
+    EstimateOptions,
+    EstimateRound,
+    EstimateStatus,
+    _choose,
+    _estimate,
+    estimate_surface,
+    photometric_criterion,
+)
 from geotrack.fitting import DegenerateFitError
-from tests.geotrack.conftest import ARM_Q0, render_clip
+from tests.geotrack.conftest import ARM_Q0, look_at, render_clip
 
 
 class PointBody:
@@ -348,9 +356,9 @@ def test_estimate_surface_end_to_end_plane(arm, arm_camera):
     frames = render_clip(arm, arm_camera, qpos)
     truth = _palms(arm, qpos)
     assert np.ptp(truth[:, 2]) < 1e-6  # the clip is what it claims
-    est = estimate_surface(
-        frames, arm_camera, arm, qpos[0], site="palm", family="plane", weight=0.3
-    )
+    opts = EstimateOptions(method="alternation", criterion="distance", weight=0.3)
+    est = estimate_surface(frames, arm_camera, arm, qpos[0], site="palm", family="plane",
+                           options=opts)  # fmt: skip
     assert est.status is EstimateStatus.CONVERGED and est.initial_source == "gradient-only"
     tilt = _angle_deg(est.surface.normal, np.array([0.0, 0.0, 1.0]))
     height_err = abs(est.surface.signed_distance(truth).mean())  # at the palm's positions
@@ -374,7 +382,7 @@ def test_estimate_surface_end_to_end_door_circle(arm, arm_camera):
     radius = np.hypot(*truth[0, :2])
     est = estimate_surface(
         frames, arm_camera, arm, qpos[0], site="palm", family="circle", direction=(0, 0, 1),
-        weight=0.3,
+        options=EstimateOptions(method="alternation", criterion="distance", weight=0.3),
     )  # fmt: skip
     assert est.status is EstimateStatus.CONVERGED
     cyl, plane = est.surface.a, est.surface.b
@@ -388,3 +396,81 @@ def test_estimate_surface_end_to_end_door_circle(arm, arm_camera):
     assert np.hypot(*cyl.point[:2]) < 0.015
     assert abs(cyl.radius - radius) < 0.02 * radius
     assert abs(plane.offset - truth[0, 2]) < 0.005
+
+
+@pytest.mark.slow
+def test_joint_estimation_end_to_end_door_circle(arm):
+    """The default (joint) estimation on the door-like palm circle at 320x240."""
+    camera = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], 320, 240)
+    qpos = _palm_on_circle(30)
+    frames = render_clip(arm, camera, qpos)
+    truth = _palms(arm, qpos)
+    radius = np.hypot(*truth[0, :2])
+    est = estimate_surface(
+        frames, camera, arm, qpos[0], site="palm", family="circle", direction=(0, 0, 1)
+    )
+    assert est.method == "joint" and est.criterion == "photometric"
+    assert est.status is EstimateStatus.CONVERGED
+    cyl, plane = est.surface.a, est.surface.b
+    # Measured 2026-12-15 (30 frames, 320x240, w = 0.3, a 29° arc): the gradient-only start
+    # had the hinge axis 1.9 mm off and the radius 1.9 mm short; the first Newton step
+    # (round 2, chosen: photometric residuals within 0.05 %, the smallest Newton step)
+    # 0.79 mm and 0.76 mm. The circle passes through the known first position exactly.
+    # Bars: measured + 2 mm; height to round-off.
+    np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
+    assert np.hypot(*cyl.point[:2]) < 0.003
+    assert abs(cyl.radius - radius) < 0.003
+    assert abs(plane.offset - truth[0, 2]) < 1e-9
+    assert est.best_round >= 2 and est.rounds[est.best_round - 1].accepted
+    # the surface's uncertainty: measured std 0.85 / 1.7 mm (centre), 1.9 mm (radius);
+    # the height is fixed by the anchor (std 0)
+    std = est.std
+    assert set(std) == {"center_1", "center_2", "height", "radius"}
+    assert std["height"] < 1e-9
+    assert 1e-4 < std["radius"] < 1e-2
+    # the constrained track is accurate: measured 0.29 mm mean palm error; bar 0.6 mm
+    err = np.linalg.norm(_palms(arm, est.track.qpos) - truth, axis=1).mean()
+    assert err < 0.0006
+
+
+def test_options_are_checked():
+    with pytest.raises(GeoTrackError, match="method must be one of joint, alternation"):
+        EstimateOptions(method="em")
+    with pytest.raises(GeoTrackError, match="criterion must be one of photometric, distance"):
+        EstimateOptions(criterion="l2")
+    with pytest.raises(GeoTrackError, match="anchor must be a number >= 0"):
+        EstimateOptions(anchor=-1)
+    with pytest.raises(GeoTrackError, match="photometric_tie must be in"):
+        EstimateOptions(photometric_tie=2.0)
+    with pytest.raises(GeoTrackError, match="tracker must be TrackerOptions"):
+        EstimateOptions(tracker={"iterations": 2})
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = FakeTracker(body, _on_plane(TRUE_PLANE))
+    with pytest.raises(GeoTrackError, match="options must be EstimateOptions"):
+        _estimate(fake, FRAMES, None, body, fake.truth[0], site="foot", family="plane",
+                  options={"weight": 1.0})  # fmt: skip
+
+
+def _round(index, photometric, newton, distance):
+    return EstimateRound(index, None, distance, distance, np.nan, None, photometric, newton)
+
+
+def test_the_photometric_criterion_defers_to_the_newton_step_within_its_tie():
+    opts = EstimateOptions()  # photometric, tie 0.5 %
+    rounds = [
+        _round(1, 1.000, 3e-3, 1e-4),
+        _round(2, 1.003, 1e-4, 2e-4),  # within 0.5 % of the lowest, most stationary
+        _round(3, 1.020, 1e-5, 1e-5),  # clearly worse photometrically
+    ]
+    assert _choose(rounds, opts).index == 2
+    assert _choose(rounds, EstimateOptions(photometric_tie=0.0)).index == 1
+    assert _choose(rounds, EstimateOptions(criterion="distance")).index == 3
+    # rounds without diagnostics (NaN) fall back to the distance
+    nan = [_round(1, np.nan, np.nan, 2e-4), _round(2, np.nan, np.nan, 1e-4)]
+    assert _choose(nan, opts).index == 2
+
+
+def test_photometric_criterion_counts_lost_frames_as_the_worst():
+    diag = [SimpleNamespace(residual=r) for r in (0.0, 0.01, np.nan, 0.03)]
+    value = photometric_criterion(SimpleNamespace(diagnostics=diag))
+    assert value == pytest.approx((0.01**2 + 0.03**2 + 0.03**2) / 3)
