@@ -334,7 +334,10 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             known += tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
             w_final = prior.weight * ctx.weight_scale
             final += tuple(c for s in sites for c in _as_constraints(s, est.surface, w_final))
-        std = ", ".join(f"{k} {1e3 * v:.3g}e-3" for k, v in est.std.items())
+        std = ", ".join(
+            f"{k} {1e3 * v:.2g} {'mrad' if k.startswith('tilt') else 'mm'}"
+            for k, v in est.std.items()
+        )
         notes.append(
             f"{'+'.join(sites)}: {est.status.name} ({est.method}, {est.criterion}: "
             f"{est.message}{'; std ' + std if std else ''})"

@@ -131,6 +131,13 @@ class EstimateOptions:
         frames (1: as much as the whole trajectory); ``inf`` (default): the surface passes
         through frame 0's sites exactly, as the tracker takes ``q0`` as exact. The start
         fits always use 1 (or 0 if ``anchor`` is 0).
+    scan : tuple of float
+        joint, curved families with an exact anchor: before the local steps, the start
+        surface and the surfaces with the same tangent plane at frame 0's (first) site and
+        the radius times each factor are tracked; the one with the clearly lowest
+        photometric residual is the start (() : no scan). Measured on the door, seed 7: a
+        gradient-only start 80 mm short in radius led the local steps along a valley of
+        nearly as good circles (the hinge 117 mm off after 14 runs).
     photometric_tie : float
         Photometric residuals within this fraction of each other are equal (the image
         cannot tell them apart): the joint line search then takes the step its quadratic
@@ -154,6 +161,7 @@ class EstimateOptions:
     tol_m: float = 2e-4
     max_step_m: float = 0.03
     anchor: float = math.inf
+    scan: tuple = (0.7, 0.85, 1.2, 1.4)
     photometric_tie: float = 5e-3
     loss: str = "soft_l1"
     f_scale: float = 0.01
@@ -174,6 +182,10 @@ class EstimateOptions:
             raise GeoTrackError(f"EstimateOptions.max_rounds must be an integer >= 1; got {m!r}")
         if not (np.isfinite(self.rtol) and 0 <= self.rtol < 1):
             raise GeoTrackError(f"EstimateOptions.rtol must be in [0, 1); got {self.rtol!r}")
+        scan = tuple(self.scan)
+        if not all(isinstance(f, int | float) and f > 0 and np.isfinite(f) for f in scan):
+            raise GeoTrackError(f"EstimateOptions.scan must be positive factors; got {self.scan!r}")
+        object.__setattr__(self, "scan", tuple(float(f) for f in scan))
         if not (isinstance(self.photometric_tie, int | float) and 0 <= self.photometric_tie < 1):
             raise GeoTrackError(
                 f"EstimateOptions.photometric_tie must be in [0, 1); got {self.photometric_tie!r}"
@@ -661,41 +673,82 @@ def _extent(ctx: _Context, surface) -> float:
     return max(max(sizes), 0.1)
 
 
+def _rescaled(surface, point, factor):
+    """The surface of the same family with the same tangent plane at ``point`` (on it) and
+    its radius times ``factor`` (a circle keeps its plane)."""
+    if isinstance(surface, Curve):
+        cyl = surface.a
+        return Curve(_rescaled(cyl, point, factor), surface.b)
+    if isinstance(surface, Cylinder):
+        v = point - surface.point
+        v = v - (v @ surface.axis) * surface.axis
+        r = float(np.linalg.norm(v))
+        return Cylinder(point - factor * v, surface.axis, factor * r)
+    v = point - surface.center
+    return Sphere(point - factor * v, factor * float(np.linalg.norm(v)))
+
+
 def _joint(ctx: _Context, surface, run, round_of):
-    """Gauss–Newton on the shared block with steps chosen by the image (joint_estimate)."""
+    """Gauss–Newton on the shared block with steps chosen by the image (joint_estimate),
+    after a scan of the start's curvature (``EstimateOptions.scan``)."""
     from geotrack.joint_estimate import anchor_projection, chart_for, solve_joint
 
     opt = ctx.options
-    chart = chart_for(surface, ctx.family, ctx.direction)
     p0 = _trajectory(ctx.q0[None], ctx.model, ctx.sites)
     terms: dict[int, object] = {}
     rounds: list[EstimateRound] = []
+    known: dict[int, object] = {}  # id(surface) -> its run, when a scan made it already
 
-    def evaluate(x):
-        result = run(len(rounds) + 1, chart.surface(x))
-        t = _terms_at(ctx, chart, x, result)
-        rounds.append(round_of(len(rounds) + 1, chart.surface(x), result, float("nan")))
-        terms[id(result)] = t
-        return result, t
-
-    def project(x):  # back onto the surfaces through frame 0's sites (a hard anchor)
+    def project_onto(chart, x):  # back onto the surfaces through frame 0's sites
         for _ in range(3):
             E0 = chart.jacobian(p0, x).reshape(-1, chart.k)
             step, _ = anchor_projection(E0, chart.residuals(p0, x).reshape(-1))
             x = x + step
         return x
 
+    hard = math.isinf(opt.anchor)
+    if hard:
+        chart = chart_for(surface, ctx.family, ctx.direction)
+        surface = chart.surface(project_onto(chart, np.zeros(chart.k)))
+    if hard and opt.scan and ctx.family != "plane":
+        # a short or depth-bound arc leaves the curvature poorly determined, and a start far
+        # off sits in a valley the local steps follow: let the image choose the curvature
+        start = run(len(rounds) + 1, surface)
+        rounds.append(round_of(len(rounds) + 1, surface, start, float("nan"), accepted=False))
+        known[id(surface)] = start
+        best, f_best = surface, rounds[-1].photometric
+        for factor in opt.scan:
+            cand = _rescaled(surface, p0[0], factor)
+            result = run(len(rounds) + 1, cand)
+            rounds.append(round_of(len(rounds) + 1, cand, result, float("nan"), accepted=False))
+            known[id(cand)] = result
+            if rounds[-1].photometric < f_best * (1 - opt.photometric_tie):
+                best, f_best = cand, rounds[-1].photometric
+        surface = best
+    chart = chart_for(surface, ctx.family, ctx.direction)
+
+    def evaluate(x):
+        s = chart.surface(x)
+        # the scan's run of the chosen surface is the first evaluation
+        result = known.pop(id(surface), None) if np.allclose(x, 0, atol=1e-12) else None
+        if result is None:
+            result = run(len(rounds) + 1, s)
+            rounds.append(round_of(len(rounds) + 1, s, result, float("nan")))
+        t = _terms_at(ctx, chart, x, result)
+        terms[id(result)] = t
+        return result, t
+
     evals, why = solve_joint(
         evaluate,
         chart,
         photometric_criterion,
         extent_m=_extent(ctx, surface),
-        max_runs=opt.max_rounds,
+        max_runs=max(1, opt.max_rounds - len(rounds) + (1 if known else 0)),
         tol_m=opt.tol_m,
         max_step_m=opt.max_step_m,
         rtol=opt.rtol,
         tie=opt.photometric_tie,
-        project=project if math.isinf(opt.anchor) else None,
+        project=(lambda x: project_onto(chart, x)) if hard else None,
         log=lambda m: _log.debug("estimate_surface: %s", m),
     )
     by_track = {id(ev.track): ev for ev in evals}
@@ -705,10 +758,9 @@ def _joint(ctx: _Context, surface, run, round_of):
     status = EstimateStatus.MAX_ROUNDS if why.startswith("max_rounds") else EstimateStatus.CONVERGED
     if status is EstimateStatus.MAX_ROUNDS:
         why += "; raise max_rounds"
-    chart_of = {id(r.track): (chart, by_track[id(r.track)].x) for r in rounds}
 
     def terms_of(r):
-        return chart_of[id(r.track)][0], terms[id(r.track)]
+        return (chart, terms[id(r.track)]) if id(r.track) in terms else None
 
     return rounds, status, why, terms_of
 
