@@ -179,21 +179,30 @@ def _write_rounds(out: Path, scene: str, results) -> Path:
     ]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     first = table[table["site"] == table["site"].iloc[0]]
+    log = _spans_decades(table[err_cols].to_numpy().ravel())
+    floor = 1e-3  # on a log axis, errors below this (a known direction: 0) are drawn at it
     for method, g in first.groupby("method", sort=False):
         axes[0].plot(g["round"], g["distance_mm"], marker="o", label=method)
+        chosen = g["best"].astype(bool).to_numpy()  # the round the method returned
         for c in err_cols:
-            line = axes[1].plot(g["round"], g[c], marker="o", label=f"{method}: {c}")[0]
-            chosen = g[g["best"].astype(bool)]  # the round the method returned
-            axes[1].plot(chosen["round"], chosen[c], "*", ms=12, color=line.get_color())
+            v = np.maximum(g[c].to_numpy(), floor) if log else g[c].to_numpy()
+            line = axes[1].plot(g["round"], v, marker="o", label=f"{method}: {c}")[0]
+            axes[1].plot(g["round"][chosen], v[chosen], "*", ms=12, color=line.get_color())
     axes[0].set_ylabel("trajectory-to-surface distance (mm)")
-    axes[1].set_ylabel("surface error vs truth (deg or mm; * = returned)")
-    if _spans_decades(table[err_cols].to_numpy().ravel()):
+    axes[1].set_ylabel("surface error vs truth (deg, mm)")
+    if log:
         axes[1].set_yscale("log")
     for ax in axes:
         ax.set_xlabel("round (one constrained tracking run each)")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6)
-    fig.suptitle(f"{scene}: section-3 surface estimation per round", fontsize=9)
+    fig.suptitle(
+        f"{scene}: section-3 surface estimation per round (* = the returned surface; "
+        f"errors < {floor:g} drawn at {floor:g})"
+        if log
+        else f"{scene}: section-3 surface estimation per round (* = the returned surface)",
+        fontsize=9,
+    )
     fig.tight_layout()
     save_figure(fig, out / f"rounds_{scene}.png")
     plt.close(fig)
