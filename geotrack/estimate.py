@@ -26,7 +26,8 @@ Criteria (which run's surface is returned)
     mean over frames of ``FrameDiagnostics.residual²`` (LOST frames count with the largest
     value of the run) — a wrong surface makes the image disagree with the pose. Measured on
     the door at 640x480, seed 7, over circles through the known first hand position: the
-    residual is lowest at the true circle, 12 % above it 20 mm off. ``"distance"``: the
+    residual is lowest at the true circle, 4.5 % above it 20 mm inside, 47 % 20 mm outside
+    (the photometric tie, 0.5 %, is what it cannot resolve). ``"distance"``: the
     smallest mean trajectory-to-surface distance (the paper's; the alternation's stopping
     rule either way).
 
@@ -48,7 +49,7 @@ import enum
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -207,10 +208,6 @@ class EstimateOptions:
                     f"EstimateOptions.tracker must be TrackerOptions or None; got "
                     f"{type(self.tracker).__name__}"
                 )
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(self))
 
 
 @dataclass(frozen=True, eq=False)

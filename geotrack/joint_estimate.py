@@ -37,14 +37,16 @@ each still "improving"). The Schur step is a Newton step of the true objective.
 
 The image term is not quadratic over centimetres — the per-body key frames are taken at the
 run's own poses, so the reference partly follows a wrong surface — and the Schur curvature
-over-estimates the curvature on one side. Each Newton direction is therefore followed by a
-line search on the directional derivative ``φ(α) = dᵀ ∇F(θ + α d)``, which needs only
-gradients: extrapolate (secant, at most ``expand`` times the step) while ``φ`` stays well
-below zero, interpolate once when it changes sign. Every evaluation is one tracking run.
+over-estimates the curvature on one side; the directional derivative alone then led the
+steps along a valley of nearly as good surfaces (door, seed 7). So the step length along
+each Newton direction (and along the principal axes of the surface block) is chosen by the
+image: the photometric residual of the constrained run is the merit of a line search
+(:func:`solve_joint`). Every evaluation is one tracking run.
 
 **Stopping and choice.** The iteration stops when the Newton step falls below ``tol``
-(metres, angles times the trajectory's extent) or after ``max_rounds`` runs. The surface
-returned is chosen among the evaluated ones by a criterion that sees the image (see
+(metres, angles times the trajectory's extent), when a cycle of line searches no longer
+lowers the merit, or after ``max_rounds`` runs. The surface returned is chosen among the
+evaluated ones by a criterion that sees the image (see
 :class:`geotrack.estimate.EstimateOptions`), not by the trajectory-to-surface distance.
 
 **Uncertainty.** ``S`` is the normal matrix of the shared block; the covariance reported is
@@ -66,6 +68,7 @@ import scipy.linalg
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
+from geotrack.fitting import _basis
 from geotrack.gradients import brightness, inside, sample, smooth, spatial_gradients
 from geotrack.rows import gradient_vectors, pixel_rows
 from geotrack.surfaces import Curve, Cylinder, Plane, Sphere, _unit
@@ -85,14 +88,6 @@ __all__ = [
 
 
 # -- charts: the surface parameters ---------------------------------------------------------
-def _basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors completing the unit vector ``n`` to a right-handed basis."""
-    helper = np.eye(3)[np.argmin(np.abs(n))]
-    e1 = np.cross(n, helper)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(n, e1)
-
-
 def _tilt(n0, e1, e2, a, b) -> np.ndarray:
     n = n0 + a * e1 + b * e2
     return n / np.linalg.norm(n)
