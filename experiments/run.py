@@ -200,6 +200,7 @@ def run_scene(
     progress=True,
     figures=True,
     trajectories=True,
+    videos=True,
     lost_mm=None,
 ) -> SceneResult:
     """Render (cached) ``scene``, run ``methods`` (default: all registered), score them.
@@ -211,7 +212,8 @@ def run_scene(
     methods : sequence of str, optional
         Method ids (see ``experiments.methods.METHODS``).
     out : path, optional
-        Results directory to write (metrics, summary, run.json, trajectories, figures).
+        Results directory to write (metrics, summary, run.json, trajectories, figures, and
+        with ``videos`` an overlay video per method in ``videos/``, not committed).
     jobs : int
         Worker processes of a local Dask cluster, one method a task (1: this process).
     scheduler : str, optional
@@ -254,6 +256,11 @@ def run_scene(
                 write_checksums(tmp, "trajectories")
             if figures:
                 report.write_figures(tmp, seq, model, results)
+            if videos:
+                from experiments.videos import write_overlay_videos
+
+                qpos = {name: r.output.qpos for name, r in results.items()}
+                write_overlay_videos(tmp / "videos", seq, model, qpos)
             wall = time.perf_counter() - t0
             write_json(tmp / "run.json", run_metadata(config, wall, chosen))
     return SceneResult(name, seq, results, summary, config, out, wall)
@@ -347,6 +354,11 @@ def parser() -> argparse.ArgumentParser:
         help="lost-track threshold on MPJPE, mm (default 100)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--no-videos",
+        action="store_true",
+        help="single runs: no overlay video per method (results/<scene>/videos/*.mp4)",
+    )
     return p
 
 
@@ -506,6 +518,7 @@ def run(args) -> int:
             progress=progress,
             jobs=execution["workers"],
             scheduler=args.scheduler,
+            videos=not args.no_videos,
         )
         print(report.markdown_table(result.summary, report.SUMMARY_COLUMNS))
         print(f"{scene}: wrote {out} in {result.wall_s:.1f} s")

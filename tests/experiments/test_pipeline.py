@@ -5,6 +5,7 @@ The oracle methods and the sequence are in conftest.py.
 
 import json
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -64,6 +65,14 @@ def test_metrics_of_oracles_and_written_files(sequence, oracles, tmp_path):
         "fig_site.png",
     ):
         assert (tmp_path / fig).stat().st_size > 1000, fig
+    # an overlay video per method, one frame per input frame
+    for name in oracles:
+        video = cv2.VideoCapture(str(tmp_path / "videos" / f"{name}.mp4"))
+        n = 0
+        while video.read()[0]:
+            n += 1
+        video.release()
+        assert n == T, name
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
 
 
