@@ -64,6 +64,7 @@ from geotrack.fitting import (
     fit_plane,
     fit_sphere,
 )
+from geotrack.prior import FAMILIES
 from geotrack.surfaces import Curve, Cylinder, Plane, SiteConstraint, Sphere, _unit
 
 __all__ = [
@@ -80,7 +81,6 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-FAMILIES = ("plane", "sphere", "cylinder", "circle")
 METHODS = ("joint", "alternation")
 CRITERIA = ("photometric", "distance")
 

@@ -20,12 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from geotrack.errors import GeoTrackError
-from geotrack.estimate import FAMILIES
 from geotrack.surfaces import _unit
 
 __all__ = ["PRIOR_FAMILIES", "SurfacePrior"]
 
 #: The families of :func:`geotrack.estimate_surface` plus "point" (fixed at frame 0).
+#: The surface families section 3 can estimate (``geotrack.estimate_surface``).
+FAMILIES = ("plane", "sphere", "cylinder", "circle")
 PRIOR_FAMILIES = (*FAMILIES, "point")
 
 
