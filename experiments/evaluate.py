@@ -54,19 +54,10 @@ def root_joint(joints) -> str | None:
 
 
 def moving_bodies(model) -> np.ndarray:
-    """Indices (into ``body_names``) of the bodies a tracked joint can move: those with a
-    tracked joint on themselves or an ancestor. The others are exact by construction
-    (held at q0) and only dilute MPJPE."""
-    m = model.model
-    carriers = {int(m.jnt_bodyid[m.joint(j).id]) for j in model.tracked_joints}
-    out = []
-    for b in range(1, m.nbody):
-        a = b
-        while a > 0 and a not in carriers:
-            a = int(m.body_parentid[a])
-        if a > 0:
-            out.append(b - 1)
-    return np.array(out, dtype=int)
+    """Indices (into ``body_names``) of the bodies a tracked joint can move (see
+    :attr:`geotrack.BodyModel.moving_bodies`). The others are exact by construction (held
+    at q0) and only dilute MPJPE."""
+    return np.flatnonzero(model.moving_bodies[1:])
 
 
 def _normals(loci, points: np.ndarray) -> np.ndarray:

@@ -87,6 +87,7 @@ class BodyModel:
         self.model = model
         self._data = mujoco.MjData(model)
         self._forward_q = None  # the pose whose kinematics self._data holds
+        self._moving = None
         self.nq = int(model.nq)
         self.nv = int(model.nv)
         self.joint_names = _names(model, mujoco.mjtObj.mjOBJ_JOINT, model.njnt)
@@ -364,6 +365,22 @@ class BodyModel:
         q = np.array(qpos, dtype=float)
         mujoco.mj_integratePos(self.model, q, full, 1.0)
         return self.clip(q)
+
+    @property
+    def moving_bodies(self) -> np.ndarray:
+        """(nbody,) bool, MuJoCo body ids: the bodies a tracked joint can move (a tracked
+        joint on the body or an ancestor); the others stay where the first pose puts them."""
+        if self._moving is None:
+            m = self.model
+            carriers = {int(m.jnt_bodyid[m.joint(j).id]) for j in self.tracked_joints}
+            moving = np.zeros(m.nbody, bool)
+            for b in range(1, m.nbody):
+                a = b
+                while a > 0 and a not in carriers:
+                    a = int(m.body_parentid[a])
+                moving[b] = a > 0
+            self._moving = moving
+        return self._moving
 
     def step_bounds(self, qpos) -> tuple[np.ndarray, np.ndarray]:
         """Bounds ``(lower, upper)``, each (n_dofs,), on a step ``dq`` from ``qpos`` that keep

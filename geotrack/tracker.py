@@ -889,21 +889,7 @@ class Tracker:
         due[0] = False
         # a body that disagrees with its reference keeps the key it may be recovered with
         due &= ~fit["mismatch"]
-        return due & self._movable
-
-    @property
-    def _movable(self) -> np.ndarray:
-        if not hasattr(self, "_movable_cache"):
-            from_tracked = np.zeros(self.body.model.nbody, bool)
-            m = self.body.model
-            carriers = {int(m.jnt_bodyid[m.joint(j).id]) for j in self.body.tracked_joints}
-            for b in range(1, m.nbody):
-                a = b
-                while a > 0 and a not in carriers:
-                    a = int(m.body_parentid[a])
-                from_tracked[b] = a > 0
-            self._movable_cache = from_tracked
-        return self._movable_cache
+        return due & self.body.moving_bodies
 
     def _align(self, stacks, tpl: _Template, q_pred: np.ndarray) -> dict:
         """Gauss–Newton alignment of the frame to ``tpl`` from ``q_pred`` (eq. 9 per step),
@@ -1076,7 +1062,7 @@ class Tracker:
             per_axis = sigma_r * np.abs(Aw @ X).sum(axis=0).reshape(len(J), 3)
             return np.linalg.norm(per_axis, axis=1)
 
-        moving = np.flatnonzero(self._movable)
+        moving = np.flatnonzero(self.body.moving_bodies)
         body = float(np.mean(bound(jacp[moving]))) if len(moving) else float("nan")
         site = float("nan")
         if self.constraints:
