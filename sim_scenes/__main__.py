@@ -1,8 +1,9 @@
 """Command line: ``python -m sim_scenes list`` and ``python -m sim_scenes render NAME --out DIR``.
 
 ``render`` writes DIR/NAME.mp4 (H.264 video), DIR/ground_truth.csv (frame, qpos by joint,
-constrained-site positions), DIR/camera.json (K, R, t, width, height) and DIR/NAME.npz
-(the Sequence, readable with ``sim_scenes.Sequence.load``).
+constrained-site positions) and DIR/camera.json (K, R, t, width, height); with ``--npz``
+also DIR/NAME.npz (the whole Sequence with depth and segmentation, readable with
+``sim_scenes.Sequence.load``: 130 MB for a default render, a copy of its cache entry).
 
 ``cache list`` shows the rendered sequences in ``$GEOTRACK_CACHE/sequences`` (size, key,
 scene, render config, and whether this code would read them); ``cache clear`` removes them
@@ -21,7 +22,7 @@ import sys
 import sim_scenes
 from geotrack.errors import GeoTrackError
 from sim_scenes import _cache, export
-from sim_scenes._signals import Terminated, terminate_raises
+from sim_scenes._signals import stopped, terminate_raises
 from sim_scenes.sequence import stale_temporary_files
 
 __all__ = ["parser", "main"]
@@ -43,6 +44,11 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--noise", type=float, default=0.0, help="image noise sigma, grey levels")
     r.add_argument("--no-shading", action="store_true", help="pure albedo, no light")
     r.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
+    r.add_argument(
+        "--npz",
+        action="store_true",
+        help="also write NAME.npz, the whole sequence with depth and segmentation (~130 MB)",
+    )
     c = sub.add_parser("cache", help="list or clear the render cache ($GEOTRACK_CACHE)")
     csub = c.add_subparsers(dest="cache_command", required=True)
     csub.add_parser("list", help="list the cached sequences")
@@ -56,7 +62,7 @@ def parser() -> argparse.ArgumentParser:
 
 def _render(args) -> int:
     sim_scenes.scene_module(args.scene)  # unknown names fail before any work
-    export.check_writable(args.out)
+    export.check_writable(args.out, create=False)  # before the render; made when written
     seq = sim_scenes.render(
         args.scene,
         n_frames=args.frames,
@@ -67,7 +73,7 @@ def _render(args) -> int:
         shading=not args.no_shading,
         cache=not args.no_cache,
     )
-    for kind, path in export.write_all(seq, args.out, args.scene).items():
+    for kind, path in export.write_all(seq, args.out, args.scene, sequence=args.npz).items():
         print(f"{kind}: {path}")
     return 0
 
@@ -154,10 +160,13 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # `... | head` closed stdout: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except OSError as err:  # e.g. the disk filled up while writing the video
+        print(f"error: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt as stop:
-        what = "terminated" if isinstance(stop, Terminated) else "interrupted"
+        what, code = stopped(stop)
         print(f"{_PROG}: {what}; no partly written file was left", file=sys.stderr)
-        return stop.exit_code if isinstance(stop, Terminated) else 130
+        return code
 
 
 if __name__ == "__main__":

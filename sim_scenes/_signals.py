@@ -15,7 +15,7 @@ import signal
 import threading
 from collections.abc import Iterator
 
-__all__ = ["Terminated", "terminate_raises"]
+__all__ = ["Terminated", "terminate_raises", "stopped"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -43,3 +43,11 @@ def terminate_raises() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def stopped(stop: KeyboardInterrupt) -> tuple[str, int]:
+    """What a command says and returns when ``stop`` ends it: ("terminated", 143) for
+    SIGTERM inside :func:`terminate_raises`, ("interrupted", 130) for Ctrl-C."""
+    if isinstance(stop, Terminated):
+        return "terminated", stop.exit_code
+    return "interrupted", 128 + signal.SIGINT

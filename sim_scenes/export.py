@@ -25,18 +25,39 @@ from sim_scenes.sequence import Sequence, atomic_write  # noqa: E402
 __all__ = ["check_writable", "qpos_columns", "ground_truth_rows", "write_video", "write_all"]
 
 
-def check_writable(directory) -> Path:
-    """Create ``directory`` if needed and check a file can be written there."""
+def check_writable(directory, *, create: bool = True) -> Path:
+    """Check that files can be written into ``directory``.
+
+    It must be a directory or not exist yet, and the directory it is or would be made in
+    (its nearest existing ancestor) must accept a new file. With ``create`` it is made now;
+    without, nothing is left on disk, so a command can check its output before any work
+    and create it only when it writes.
+
+    Raises
+    ------
+    GeoTrackError
+        One line naming the directory, why it cannot be written and the fix.
+    """
     path = Path(directory)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
-            pass
-    except OSError as err:
+    existing = path.absolute()
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    reason = None
+    if not existing.is_dir():
+        reason = "it is a file" if existing == path.absolute() else f"{str(existing)!r} is a file"
+    else:
+        try:
+            if create:
+                path.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=path if create else existing):
+                pass
+        except OSError as err:
+            reason = err.strerror or str(err)
+    if reason is not None:
         raise GeoTrackError(
-            f"output directory {str(path)!r} is not writable ({err.strerror or err}); "
+            f"output directory {str(path)!r} is not writable ({reason}); "
             f"pass --out with a directory you can write to"
-        ) from err
+        )
     return path
 
 
@@ -79,9 +100,10 @@ def write_video(path, frames: np.ndarray, fps: float) -> Path:
     return geotrack_video.write_video(path, frames, fps, crf=18)
 
 
-def write_all(seq: Sequence, out_dir, name: str) -> dict[str, Path]:
-    """Write ``name.mp4``, ``ground_truth.csv``, ``camera.json`` and ``name.npz`` to
-    ``out_dir``; returns the paths by kind."""
+def write_all(seq: Sequence, out_dir, name: str, *, sequence: bool = False) -> dict[str, Path]:
+    """Write ``name.mp4``, ``ground_truth.csv`` and ``camera.json`` to ``out_dir`` (with
+    ``sequence`` also ``name.npz``, the whole Sequence: 130 MB for a default render, a copy
+    of the cache entry); returns the paths by kind."""
     out = check_writable(out_dir)
     header, rows = ground_truth_rows(seq)
     text = io.StringIO()
@@ -97,5 +119,6 @@ def write_all(seq: Sequence, out_dir, name: str) -> dict[str, Path]:
     atomic_write(paths["ground_truth"], lambda f: f.write(text.getvalue().encode()))
     cam = json.dumps(seq.camera.to_dict(), indent=2).encode()
     atomic_write(paths["camera"], lambda f: f.write(cam))
-    paths["sequence"] = seq.save(out / f"{name}.npz")
+    if sequence:
+        paths["sequence"] = seq.save(out / f"{name}.npz")
     return paths

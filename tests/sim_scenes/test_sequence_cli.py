@@ -125,10 +125,13 @@ def test_cli_unwritable_directory(tmp_path, capsys):
     assert "is not writable" in err and err.count("\n") == 1
 
 
-def test_cli_render_writes_video_ground_truth_camera_sequence(tmp_path, capsys):
+def test_cli_render_writes_video_ground_truth_camera_and_with_npz_the_sequence(tmp_path, capsys):
     out = tmp_path / "ski_out"
     argv = ["render", "ski", "--out", str(out), "--frames", "3", "--width", "96"]
     assert main([*argv, "--height", "72", "--no-cache"]) == 0
+    files = sorted(p.name for p in out.iterdir())
+    assert files == ["camera.json", "ground_truth.csv", "ski.mp4"]  # no 130 MB copy unasked
+    assert main([*argv, "--height", "72", "--no-cache", "--npz"]) == 0
     files = sorted(p.name for p in out.iterdir())
     assert files == ["camera.json", "ground_truth.csv", "ski.mp4", "ski.npz"]
     seq = sim_scenes.Sequence.load(out / "ski.npz")
