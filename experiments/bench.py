@@ -4,7 +4,7 @@ Usage::
 
     python -m experiments.bench [--scene door] [--frames N] [--repeat K]
         [--width W --height H] [--methods a,b] [--no-scaling] [--scaling-frames N]
-        [--out DIR]
+        [--out DIR] [--no-progress]
 
 In one process, on the same rendered frames, every method tracks the clip ``--repeat``
 times (methods interleaved inside each repeat, so slow phases of a shared machine hit all
@@ -40,7 +40,9 @@ of them cost ~10 ms under load (measured 2026-12-12: one 4-iteration fit of 5,40
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import logging
 import sys
 import time
 from collections.abc import Callable
@@ -53,14 +55,13 @@ import pandas as pd
 from threadpoolctl import threadpool_info, threadpool_limits
 
 import geotrack
-from experiments.cli import Parser, UsageError, positive_int
+from experiments.cli import Parser, UsageError, check_out, cli_main, positive_int, progress_bars
 from experiments.evaluate import frame_table, summary_row, truth_of
 from experiments.io import save_figure, write_csv
 from experiments.methods import MethodOutput
 from geotrack.baselines import BASELINES, DENSE_METHODS, KLTOptions
 from geotrack.baselines.flow import dense_flow, to_gray
 from geotrack.baselines.klt import detect_features, track_features
-from geotrack.errors import GeoTrackError
 
 __all__ = [
     "BenchMethod",
@@ -74,6 +75,8 @@ __all__ = [
     "run",
     "main",
 ]
+
+log = logging.getLogger(__name__)
 
 OUT = Path("results") / "bench"  # under the current directory, never inside the package
 REFERENCE = "constrained"  # the ratio column is relative to geotrack's default + constraints
@@ -129,8 +132,9 @@ def bench_methods() -> dict[str, BenchMethod]:
     return {m.name: m for m in out}
 
 
-def time_methods(seq, model, methods, repeat: int, log=print) -> dict[str, list]:
-    """Track ``seq`` with each method ``repeat`` times; TrackResults per method."""
+def time_methods(seq, model, methods, repeat: int) -> dict[str, list]:
+    """Track ``seq`` with each method ``repeat`` times; TrackResults per method (each run's
+    wall time logged at INFO level)."""
     results: dict[str, list] = {m.name: [] for m in methods}
     cons = tuple(seq.constraints)
     for k in range(repeat):
@@ -138,7 +142,9 @@ def time_methods(seq, model, methods, repeat: int, log=print) -> dict[str, list]
             t0 = time.perf_counter()
             res = m.fn(seq.frames, seq.camera, model, seq.qpos[0], cons)
             results[m.name].append(res)
-            log(f"  repeat {k + 1}/{repeat} {m.name:28s} {time.perf_counter() - t0:6.1f} s")
+            log.info(
+                "  repeat %d/%d %-28s %6.1f s", k + 1, repeat, m.name, time.perf_counter() - t0
+            )
     return results
 
 
@@ -281,9 +287,7 @@ def _window(seq, start: int):
     return dataclasses.replace(seq, **changes)
 
 
-def scaling_table(
-    scene, *, start, n_frames, repeat, width, height, seed=0, log=print
-) -> pd.DataFrame:
+def scaling_table(scene, *, start, n_frames, repeat, width, height, seed=0) -> pd.DataFrame:
     """geotrack ``constrained`` ms/frame vs resolution and vs tracked degrees of freedom,
     on frames ``start`` … ``start + n_frames − 1`` of the scene (mid-clip, where it moves)."""
     import sim_scenes
@@ -297,7 +301,7 @@ def scaling_table(
 
     def measure(seq, tracked, study, dofs_label):
         model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=tracked)
-        runs = time_methods(seq, model, [method], repeat, log=log)[REFERENCE]
+        runs = time_methods(seq, model, [method], repeat)[REFERENCE]
         truth = truth_of(seq, model)
         rows.append(
             {
@@ -318,7 +322,7 @@ def scaling_table(
         )
 
     for w, h in RESOLUTIONS:
-        log(f"scaling: {scene} {w}x{h}")
+        log.info("scaling: %s %dx%d", scene, w, h)
         seq = render(w, h)
         measure(seq, seq.tracked_joints, "resolution", "tracked")
     seq = render(width, height)
@@ -333,7 +337,7 @@ def scaling_table(
         if not joints or frozenset(joints) in seen:
             continue
         seen.add(frozenset(joints))
-        log(f"scaling: {scene} {width}x{height}, {label} ({len(joints)} joints)")
+        log.info("scaling: %s %dx%d, %s (%d joints)", scene, width, height, label, len(joints))
         measure(seq, joints, "dofs", label)
     return pd.DataFrame(rows)
 
@@ -432,6 +436,12 @@ def parser() -> argparse.ArgumentParser:
         help="frames per scaling measurement (default 20)",
     )
     p.add_argument("--out", default=None, help=f"output directory (default {OUT})")
+    p.add_argument(
+        "--no-progress", action="store_true", help="no progress bars and no per-run timings"
+    )
+    p.add_argument(
+        "--debug", action="store_true", help="show the Python traceback of an unexpected error"
+    )
     return p
 
 
@@ -465,10 +475,31 @@ def _blas_threads() -> int:
 
 def run(args) -> int:
     """Execute parsed arguments; returns the exit code."""
-    import sim_scenes
-
     names = _check(args)
     out = Path(args.out) if args.out else Path.cwd() / OUT
+    check_out(out)
+    with progress_bars(not args.no_progress), _timings_shown(not args.no_progress):
+        return _run(args, names, out)
+
+
+@contextlib.contextmanager
+def _timings_shown(shown: bool):
+    """The INFO lines of this module (the time of each run) on stderr while the command runs."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    old = log.level
+    log.addHandler(handler)
+    log.setLevel(logging.INFO if shown else logging.WARNING)
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(old)
+
+
+def _run(args, names: list[str], out: Path) -> int:
+    import sim_scenes
+
     seq = sim_scenes.render(
         args.scene, n_frames=args.frames, width=args.width, height=args.height, seed=args.seed
     )
@@ -533,12 +564,12 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    try:
-        with threadpool_limits(limits=1, user_api="blas"):
-            return run(parser().parse_args(argv))
-    except (UsageError, GeoTrackError) as exc:
-        print(f"python -m experiments.bench: error: {exc}", file=sys.stderr)
-        return 1
+    """``python -m experiments.bench``: errors, Ctrl-C and SIGTERM as one line on stderr
+    (:func:`experiments.cli.cli_main`)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return cli_main(
+            "python -m experiments.bench", parser(), run, argv, interrupted="nothing was written"
+        )
 
 
 if __name__ == "__main__":

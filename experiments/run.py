@@ -42,16 +42,18 @@ from experiments import report
 from experiments.cli import (
     Parser,
     UsageError,
+    check_out,
+    cli_main,
     nonneg_float,
     nonneg_int,
     positive_int,
+    progress_bars,
     seed_list,
 )
 from experiments.executor import render_scene, scene_names
 from experiments.io import staged_dir, write_json, write_text
 from experiments.methods import METHODS, get_methods
 from experiments.runner import MethodResult, evaluate_sequence
-from geotrack.errors import GeoTrackError
 
 __all__ = ["SceneResult", "run_scene", "render_scene", "parser", "run", "main"]
 
@@ -225,16 +227,19 @@ def run_scene(
     """
     t0 = time.perf_counter()
     chosen = [m.name for m in get_methods(methods)]
+    if out is not None:
+        check_out(out)
     if isinstance(scene, str):
-        seq = render_scene(
-            scene,
-            n_frames=n_frames,
-            seed=seed,
-            width=width,
-            height=height,
-            noise_sigma=noise_sigma,
-            shading=shading,
-        )
+        with progress_bars(progress):  # the renderer's bar too
+            seq = render_scene(
+                scene,
+                n_frames=n_frames,
+                seed=seed,
+                width=width,
+                height=height,
+                noise_sigma=noise_sigma,
+                shading=shading,
+            )
         name = scene
     else:
         seq, name = scene, dict(scene.config).get("scene", "sequence")
@@ -355,6 +360,9 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument(
+        "--debug", action="store_true", help="show the Python traceback of an unexpected error"
+    )
+    p.add_argument(
         "--no-videos",
         action="store_true",
         help="single runs: no overlay video per method (results/<scene>/videos/*.mp4)",
@@ -443,17 +451,38 @@ def _results(args, name: str) -> Path:
     return Path(args.out) if args.out else Path.cwd() / "results" / name
 
 
+def _outputs(args, kind: str | None, scenes: list[str]) -> dict[str, Path]:
+    """Where each part of the run writes: {"benchmark" | "ablations" | scene: directory}."""
+    if kind == "benchmark":
+        return {"benchmark": _results(args, "benchmark")}
+    if kind is not None:
+        return {"ablations": _results(args, "ablations")}
+    nested = args.out and len(scenes) > 1  # --out DIR with 'all': DIR/<scene>
+    return {s: _results(args, s) / (s if nested else "") for s in scenes}
+
+
 def run(args) -> int:
-    """Execute parsed arguments; returns the exit code."""
+    """Execute parsed arguments; returns the exit code.
+
+    The arguments and the output directories are checked before any rendering or
+    tracking; ``--no-progress`` silences every progress bar (:func:`progress_bars`).
+    """
     methods = _check(args)
     kind, scenes = _targets(args)
+    outs = _outputs(args, kind, scenes)
+    check_out(*outs.values())
+    with progress_bars(not args.no_progress):
+        return _run(args, methods, kind, scenes, outs)
+
+
+def _run(args, methods, kind, scenes, outs) -> int:
     execution = dict(workers=args.workers or 1, scheduler=args.scheduler)
     progress = not args.no_progress
     if kind == "benchmark":
         from experiments import benchmark
 
-        out = _results(args, "benchmark")
-        board, _ = benchmark.run_benchmark(
+        out = outs["benchmark"]
+        benchmark.run_benchmark(
             scenes,
             out=out,
             seeds=args.seeds or benchmark.TEST_SEEDS,
@@ -472,9 +501,8 @@ def run(args) -> int:
     if kind is not None:
         from experiments import ablations
 
-        out = _results(args, "ablations")
         sweep = dict(
-            out=out,
+            out=outs["ablations"],
             seeds=args.seeds,
             methods=methods,
             n_frames=args.frames,
@@ -503,12 +531,11 @@ def run(args) -> int:
             print(f"{kind} ablation of {scene}: {path}")
         return 0
     for scene in scenes:
-        out = _results(args, scene) / (scene if args.out and len(scenes) > 1 else "")
         result = run_scene(
             scene,
             seed=args.seed,
             methods=methods,
-            out=out,
+            out=outs[scene],
             lost_mm=args.lost_mm,
             n_frames=args.frames,
             width=args.width,
@@ -521,27 +548,21 @@ def run(args) -> int:
             videos=not args.no_videos,
         )
         print(report.markdown_table(result.summary, report.SUMMARY_COLUMNS))
-        print(f"{scene}: wrote {out} in {result.wall_s:.1f} s")
+        print(f"{scene}: wrote {outs[scene]} in {result.wall_s:.1f} s")
     return 0
 
 
 def main(argv=None) -> int:
-    try:
-        args = parser().parse_args(argv)
-        return run(args)
-    except UsageError as exc:
-        print(f"experiments.run: error: {exc} (see --help)", file=sys.stderr)
-        return 1
-    except GeoTrackError as exc:
-        print(f"experiments.run: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(
-            "experiments.run: interrupted; no result file was written (finished sweep runs "
-            "are kept in $GEOTRACK_CACHE/runs: rerun to continue)",
-            file=sys.stderr,
-        )
-        return 130
+    """``python -m experiments.run``: errors, Ctrl-C and SIGTERM as one line on stderr
+    (exit codes 1, 130, 143; :func:`experiments.cli.cli_main`)."""
+    return cli_main(
+        "experiments.run",
+        parser(),
+        run,
+        argv,
+        interrupted="no result file was written (finished sweep runs are kept in "
+        "$GEOTRACK_CACHE/runs: rerun to continue)",
+    )
 
 
 if __name__ == "__main__":

@@ -1,5 +1,9 @@
-"""The command line: bad input → one clear line on stderr, exit code 1, no traceback."""
+"""The command line: bad input → one clear line on stderr, exit code 1, no traceback;
+output checked before any work, every progress bar off with --no-progress, files that
+honour the umask. (The other inputs a user gets wrong: tests/test_bad_input.py.)"""
 
+import io
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -7,6 +11,8 @@ from pathlib import Path
 import pytest
 
 from experiments import run
+from experiments.cli import progress_bars
+from geotrack.errors import GeoTrackError
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -170,3 +176,81 @@ def test_cli_end_to_end_on_a_tiny_door_clip(tmp_path, capsys):
         "trajectories/tum/constrained/hand_r.txt",
     ):
         assert (tmp_path / name).is_file(), name
+
+
+@pytest.mark.parametrize(("umask", "mode"), [(0o022, 0o644), (0o077, 0o600)])
+def test_result_files_honour_the_umask(sequence, oracles, tmp_path, umask, mode):
+    """Before: mode 0600 (mkstemp) whatever the umask."""
+    previous = os.umask(umask)
+    try:
+        run.run_scene(sequence, methods=oracles, out=tmp_path / "out", progress=False)
+    finally:
+        os.umask(previous)
+    files = [p for p in (tmp_path / "out").rglob("*") if p.is_file()]
+    assert len(files) > 10 and {p.stat().st_mode & 0o777 for p in files} == {mode}
+
+
+def test_no_progress_silences_every_bar_the_renderer_s_too(tmp_path, capsys, monkeypatch):
+    """A render and a track of 3 tiny frames with and without --no-progress (before: the
+    renderer's "render door" bar was shown either way)."""
+    monkeypatch.setenv("GEOTRACK_CACHE", str(tmp_path / "cache"))  # empty: both render
+    argv = ["door", "--frames", "3", "--width", "64", "--height", "48", "--methods", "gradient"]
+    argv += ["--no-videos", "--out", str(tmp_path / "out")]
+    assert run.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "render door" in err and "gradient" in err  # the bars are there by default
+    assert run.main([*argv, "--seed", "1", "--no-progress"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_progress_bars_off_is_undone_and_an_explicit_flag_wins():
+    from tqdm import std
+    from tqdm.auto import tqdm
+
+    init = std.tqdm.__dict__["__init__"]
+    with progress_bars(False):
+        assert tqdm(range(2)).disable  # a bar with no flag, like the renderer's
+        assert not tqdm(range(2), disable=False, file=io.StringIO()).disable
+    assert std.tqdm.__dict__["__init__"] is init
+    with progress_bars(True):
+        assert not tqdm(range(2), file=io.StringIO()).disable
+
+
+def test_the_output_directory_is_checked_before_any_work(tmp_path, monkeypatch):
+    rendered = []
+    monkeypatch.setattr(run, "render_scene", lambda scene, **kw: rendered.append(scene))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("")
+    with pytest.raises(GeoTrackError, match="'afile' is not writable \\(it is a file\\)"):
+        run.run_scene("door", out="afile")
+    assert rendered == []
+    assert run.main(["door", "--out", str(tmp_path / "afile" / "x")]) == 1
+    assert rendered == [] and not (tmp_path / "afile" / "x").exists()
+
+
+def test_an_unexpected_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys):
+    def broken(scene, **kw):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(run, "render_scene", broken)
+    assert run.main(["door"]) == 1
+    err = capsys.readouterr().err
+    assert err == (
+        "experiments.run: internal error: ZeroDivisionError: division by zero (rerun with "
+        "--debug for the traceback)\n"
+    )
+    with pytest.raises(ZeroDivisionError):
+        run.main(["door", "--debug"])
+
+
+def test_bench_logs_its_timings_instead_of_printing(sequence, caplog, capsys):
+    from experiments import bench
+
+    method = bench.BenchMethod("still", "geotrack", False, lambda *args: None)
+    with caplog.at_level("INFO", logger="experiments.bench"):
+        bench.time_methods(sequence, None, [method], repeat=2)
+    assert [r.getMessage().split()[:3] for r in caplog.records] == [
+        ["repeat", "1/2", "still"],
+        ["repeat", "2/2", "still"],
+    ]
+    assert capsys.readouterr() == ("", "")
