@@ -8,6 +8,9 @@
   made, see :func:`median_interval`), for every numeric column of the summary rows;
 - ``leaderboard.md``: the :data:`HEADLINE` metrics per scene as markdown tables;
 - ``runs.csv``: one summary row per (scene, seed, method);
+- ``surfaces.csv``: for the methods that estimate their surfaces (section 3), the error of
+  every round's surface against the true locus, per (scene, seed, method, site, round);
+  ``best`` marks the surface the track used (written only when such a method ran);
 - ``run.json``: settings, seeds, worker count, wall time, commit, versions.
 
 The protocol (dev seeds 0–9 for tuning, test seeds 100–109 for reporting) is written in
@@ -228,6 +231,7 @@ def run_benchmark(
         desc="benchmark",
     )
     runs = pd.DataFrame([r.summary for r in results])
+    surfaces = surface_rows(results)
     board = leaderboard(runs)
     wall = time.perf_counter() - t0
     config = {
@@ -245,10 +249,27 @@ def run_benchmark(
     with staged_dir(out) as tmp:
         write_csv(tmp / "runs.csv", runs, float_format="%.6g")
         write_csv(tmp / "leaderboard.csv", board, float_format="%.6g")
+        if len(surfaces):
+            write_csv(tmp / "surfaces.csv", surfaces, float_format="%.6g")
         write_text(tmp / "leaderboard.md", leaderboard_markdown(board, runs, meta))
         record = metadata(config, wall, methods) if metadata else {"config": config}
         write_json(tmp / "run.json", record)
     return board, runs
+
+
+def surface_rows(results) -> pd.DataFrame:
+    """The estimated surfaces' errors of ``results`` (:class:`experiments.runner.MethodResult`),
+    one row per (scene, seed, method, site, round); empty when no method estimated one."""
+    parts = []
+    for r in results:
+        if len(r.surfaces):
+            tags = {k: r.summary[k] for k in ("scene", "seed")}
+            parts.append(r.surfaces.assign(**tags))
+    if not parts:
+        return pd.DataFrame()
+    table = pd.concat(parts, ignore_index=True)
+    first = ["scene", "seed", "method"]
+    return table[first + [c for c in table.columns if c not in first]]
 
 
 def read(out) -> pd.DataFrame:

@@ -85,6 +85,26 @@ def test_benchmark_writes_leaderboard_runs_and_run_json(sequence, oracles, tmp_p
     assert meta["config"]["seeds"] == [100, 101, 102, 103, 104]
     assert meta["config"]["seed_set"] == "test"
     assert not list(tmp_path.glob(".*"))  # the staging directory is gone
+    assert not (tmp_path / "surfaces.csv").exists()  # no method estimated a surface
+
+
+def test_surface_rows_tag_each_estimated_surface_with_its_run():
+    from types import SimpleNamespace
+
+    table = pd.DataFrame({"method": ["est", "est"], "site": ["s", "s"], "round": [1, 2]})
+    results = [
+        SimpleNamespace(summary={"scene": "door", "seed": 100}, surfaces=table),
+        SimpleNamespace(summary={"scene": "door", "seed": 100}, surfaces=pd.DataFrame()),
+        SimpleNamespace(summary={"scene": "ski", "seed": 101}, surfaces=table.iloc[:1]),
+    ]
+    rows = benchmark.surface_rows(results)
+    assert list(rows.columns[:3]) == ["scene", "seed", "method"]
+    assert rows[["scene", "seed", "round"]].values.tolist() == [
+        ["door", 100, 1],
+        ["door", 100, 2],
+        ["ski", 101, 1],
+    ]
+    assert benchmark.surface_rows(results[1:2]).empty
 
 
 def test_seed_sets():
