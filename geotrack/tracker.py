@@ -62,11 +62,12 @@ from geotrack.gradients import (
 from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
 from geotrack.surfaces import SiteConstraint
 from geotrack.validation import (
-    check_camera,
+    check_cameras,
     check_constraints,
-    check_frame,
     check_frames,
     check_model,
+    check_view_frames,
+    view_frames,
 )
 from geotrack.visibility import ModelPoints, ModelRenderer, eroded_labels, stride_camera
 
@@ -535,87 +536,43 @@ def _rotation_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0)))
 
 
-class Tracker:
-    """Track an articulated body frame by frame (a streaming form of :func:`track`).
+class _View:
+    """One camera's share of a :class:`Tracker`: its pyramid cameras, visibility renderer,
+    per-body key frames (template and key rotations), brightness gains and last pyramid."""
 
-    Parameters
-    ----------
-    camera : Camera, calibrated, of the frames' size
-    model : BodyModel, the body; only its tracked joints move
-    q0 : ndarray of shape (nq,), the pose in the first frame
-    constraints : sequence of SiteConstraint, sites of ``model`` on world loci
-    options : TrackerOptions, default ``TrackerOptions()``
-
-    The first :meth:`step` takes the first frame (its pose is ``q0``); every later call
-    tracks the next frame. Memory does not grow with the number of frames. Close the
-    tracker (or use it as a context manager) to free its OpenGL context.
-
-    Examples
-    --------
-    >>> with geotrack.Tracker(camera, model, q0, constraints) as tracker:  # doctest: +SKIP
-    ...     for frame in frames:
-    ...         result = tracker.step(frame)
-    """
-
-    def __init__(
-        self,
-        camera: Camera,
-        model: BodyModel,
-        q0,
-        constraints: Sequence[SiteConstraint] = (),
-        options: TrackerOptions | None = None,
-    ):
-        self.camera = check_camera(camera)
-        self.body = check_model(model)
-        options = TrackerOptions() if options is None else options
-        if not isinstance(options, TrackerOptions):
-            raise GeoTrackError(f"options must be TrackerOptions; got {type(options).__name__}")
-        self.opt = options
-        self.q0 = self.body.check_qpos(q0, "q0")
-        self.constraints = check_constraints(constraints, self.body)
-        self.n_levels = options.pyramid_levels or auto_pyramid_levels(camera.width, camera.height)
-        self.levels = [level_camera(camera, k) for k in range(self.n_levels)]
-        nbody = self.body.model.nbody
+    def __init__(self, camera: Camera, body: BodyModel, opt: TrackerOptions, n_levels: int):
+        self.camera = camera
+        self.body = body
+        self.opt = opt
+        self.levels = [level_camera(camera, k) for k in range(n_levels)]
+        nbody = body.model.nbody
         self.gain = [np.ones(nbody) for _ in self.levels]
         self.offset = [np.zeros(nbody) for _ in self.levels]
         self.renderer = None
-        self.index = -1
-        self._history: list[np.ndarray] = []  # the last two poses
-        self._stacks = None  # the current frame's pyramid
-        self._template: _Template | None = None
-        self._key_rot = np.tile(np.eye(3), (nbody, 1, 1))
-        self._n_first = 0
-        self._texture_first = float("nan")
+        self.prev_stacks = None  # the previous frame's pyramid
+        self.template: _Template | None = None
+        self.key_rot = np.tile(np.eye(3), (nbody, 1, 1))
+        self.n_first = 0
         self._grid = 1  # thinning grid (render pixels)
         self._view = None  # (qpos, render at qpos)
-        self._body_names = ["world", *self.body.body_names]
-        limited = self.body.step_bounds(self.q0)
-        self._limited = np.isfinite(limited[0]) | np.isfinite(limited[1])
 
-    # -- lifetime ------------------------------------------------------------------------
     def close(self) -> None:
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
 
-    def __enter__(self) -> Tracker:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
     # -- image side ----------------------------------------------------------------------
-    def _image_stacks(self, frame) -> list[np.ndarray]:
+    def image_stacks(self, frame) -> list[np.ndarray]:
         """Per level (H_l, W_l, 3) float32 of (E, E_X, E_Y)."""
         e = smooth(brightness(frame), self.opt.smoothing_sigma)
         out = []
-        for img in pyramid(e, self.n_levels):
+        for img in pyramid(e, len(self.levels)):
             ex, ey = spatial_gradients(img)
             out.append(cv2.merge((img, ex, ey)))
         return out
 
     # -- model side ----------------------------------------------------------------------
-    def _choose_resolution(self, q) -> None:
+    def choose_resolution(self, q) -> None:
         """Render stride and thinning grid from a full-resolution render at ``q``."""
         opt = self.opt
         self.renderer = ModelRenderer(self.body, self.camera)
@@ -638,16 +595,16 @@ class Tracker:
         # the grid, in render pixels, that thins the whole model to about max_points
         self._grid = max(1, int(round(overall / stride))) if opt.min_body_points > 0 else 1
 
-    def _render(self, q):
+    def render(self, q):
         if self._view is None or not np.array_equal(self._view[0], q):
             geom, depth = self.renderer.geoms_and_depth(q)
             self._view = (np.array(q), geom, depth, eroded_labels(geom, self.opt.erosion_px))
         return self._view[1:]
 
-    def _select(self, q, bodies=None) -> tuple[ModelPoints, np.ndarray, np.ndarray]:
+    def select(self, q, bodies=None) -> tuple[ModelPoints, np.ndarray, np.ndarray]:
         """Model points at ``q`` (optionally only on ``bodies``, a (nbody,) bool mask),
         thinned per body: (points, grid spacing per point, render pixel per point)."""
-        geom, depth, keep = self._render(q)
+        geom, depth, keep = self.render(q)
         v, u = np.nonzero(keep)
         g = geom[v, u]
         b = self.body.model.geom_bodyid[g].astype(int)
@@ -671,7 +628,7 @@ class Tracker:
         local = np.einsum("nji,nj->ni", xmat[b], p_world - xpos[b])
         return ModelPoints(b, g.astype(int), local), spacing[b], uv
 
-    def _sample_levels(self, stacks, q, points: ModelPoints) -> list[np.ndarray]:
+    def sample_levels(self, stacks, q, points: ModelPoints) -> list[np.ndarray]:
         xpos, xmat = self.body.body_poses(q)
         pc = self.camera.to_camera(points.world(xpos, xmat))
         return [
@@ -679,21 +636,21 @@ class Tracker:
             for st, cam in zip(stacks, self.levels, strict=True)
         ]
 
-    def _new_template(self, stacks, q, bodies=None, rendered_at=None) -> _Template:
+    def new_template(self, stacks, q, bodies=None, rendered_at=None) -> _Template:
         """Points (from the render at ``rendered_at``, default ``q``) with the brightness
         of ``stacks`` where they project at ``q``."""
-        points, grid, uv = self._select(q if rendered_at is None else rendered_at, bodies)
+        points, grid, uv = self.select(q if rendered_at is None else rendered_at, bodies)
         return _Template(
-            points, self._sample_levels(stacks, q, points), [None] * len(self.levels), grid, uv
+            points, self.sample_levels(stacks, q, points), [None] * len(self.levels), grid, uv
         )
 
-    def _finish(self, tpl: _Template) -> _Template:
+    def finish(self, tpl: _Template) -> _Template:
         tpl.levels = _level_indices(tpl, len(self.levels), self.opt.min_body_points)
         return tpl
 
-    def _visible(self, tpl: _Template, q) -> np.ndarray:
+    def visible(self, tpl: _Template, q) -> np.ndarray:
         """(N,) bool: template points unoccluded and away from silhouettes at ``q``."""
-        geom, depth, _ = self._render(q)
+        geom, depth, _ = self.render(q)
         xpos, xmat = self.body.body_poses(q)
         rc = self.rcam
         pc = rc.to_camera(tpl.points.world(xpos, xmat))
@@ -705,15 +662,15 @@ class Tracker:
         ok &= np.abs(depth[iv, iu] - pc[:, 2]) < self.opt.depth_tolerance_m
         return ok
 
-    def _refresh(self, tpl: _Template, stacks, q) -> _Template:
+    def refresh(self, tpl: _Template, stacks, q) -> _Template:
         """(legacy) Attach points where visible model surface is not covered."""
-        new = self._new_template(stacks, q)
+        new = self.new_template(stacks, q)
         if len(new.points) == 0:
             return tpl
-        vis = self._visible(tpl, q)
+        vis = self.visible(tpl, q)
         xpos, xmat = self.body.body_poses(q)
         uv = self.rcam.project(tpl.points.subset(vis).world(xpos, xmat))
-        geom = self._render(q)[0]
+        geom = self.render(q)[0]
         covered = np.zeros(geom.shape, bool)
         iu = np.rint(uv[:, 0]).astype(int)
         iv = np.rint(uv[:, 1]).astype(int)
@@ -725,46 +682,230 @@ class Tracker:
         fresh = ~covered[new.uv[:, 1], new.uv[:, 0]]
         if fresh.sum() <= self.opt.refresh_min_fraction * len(new.points):
             return tpl
-        return self._finish(_Template.concatenate([tpl, new.subset(fresh)], len(self.levels)))
+        return self.finish(_Template.concatenate([tpl, new.subset(fresh)], len(self.levels)))
 
-    def _rekey(self, tpl: _Template, stacks, q, q_pred, bodies: np.ndarray) -> _Template:
+    def rekey(self, tpl: _Template, stacks, q, q_pred, bodies: np.ndarray) -> _Template:
         """Replace the points of ``bodies`` ((nbody,) bool) by points of this frame at q.
 
         The points come from the render at the prediction (this frame's visibility
         render): body-local surface points do not depend on the pose they were found at,
         and the erosion keeps them off the silhouettes that moved since."""
-        new = self._new_template(stacks, q, bodies, rendered_at=q_pred)
+        new = self.new_template(stacks, q, bodies, rendered_at=q_pred)
         old = tpl.subset(~bodies[tpl.points.body])
         out = _Template.concatenate([old, new], len(self.levels))
         _, xmat = self.body.body_poses(q)
-        self._key_rot[bodies] = xmat[bodies]
+        self.key_rot[bodies] = xmat[bodies]
         # The bodies keep their gain and offset: starting a fresh key from gain 1, offset 0
         # was worse (door hand at double speed, dev seeds 0-4: 0.34 vs 0.19 mm median;
         # fitting them anew at every iterate instead: 0.35 mm).
-        return self._finish(out)
+        return self.finish(out)
+
+    def project(self, q, points: ModelPoints, level: int) -> np.ndarray:
+        xpos, xmat = self.body.body_poses(q)
+        return self.levels[level].project_camera(self.camera.to_camera(points.world(xpos, xmat)))
+
+    def due(self, tpl: _Template, vis, q, q_pred, mismatch) -> np.ndarray:
+        """(nbody,) bool: bodies to re-key in this view after this frame."""
+        opt = self.opt
+        nbody = self.body.model.nbody
+        _, xmat = self.body.body_poses(q)
+        due = _rotation_deg(xmat, self.key_rot) > opt.rekey_rotation_deg
+        if opt.rekey_coverage > 0:
+            # points each body would get now (render at the prediction) vs key points seen
+            geom, _, keep = self.render(q_pred)
+            b = self.body.model.geom_bodyid[geom[keep]]
+            spacing = np.full(nbody, self._grid, float)
+            if opt.min_body_points > 0 and self._grid > 1:
+                counts = np.bincount(b, minlength=nbody)
+                spacing = np.clip(np.floor(np.sqrt(counts / opt.min_body_points)), 1, self._grid)
+            expected = np.bincount(b, minlength=nbody) / spacing**2
+            seen = np.bincount(tpl.points.body[vis], minlength=nbody)
+            due |= (expected >= 10) & (seen < opt.rekey_coverage * expected)
+        due[0] = False
+        # a body that disagrees with its reference keeps the key it may be recovered with
+        due &= ~mismatch
+        return due & self.body.moving_bodies
+
+    # -- rows and evidence ---------------------------------------------------------------
+    def rows(self, stacks, level, pts: ModelPoints, tval, kinematics):
+        """This view's pixel rows of eq. (4) at one iterate: (A, r, rho, e)."""
+        opt = self.opt
+        xpos, xmat, jacp, jacr = kinematics
+        bodies = pts.body
+        cam = self.levels[level]
+        pw = pts.world(xpos, xmat)
+        pc = self.camera.to_camera(pw)
+        uv = cam.project_camera(pc)
+        # points that leave the image keep their row, with weight 0 (arrays stay
+        # sorted by body, so rows are built per body in contiguous runs)
+        ok = inside(uv, cam.width, cam.height) & (pc[:, 2] > 0)
+        s = sample(stacks[level], np.where(ok[:, None], uv, 0.0))
+        e, ex, ey = s[:, 0], s[:, 1], s[:, 2]
+        G = gradient_vectors(cam, pc, ex, ey)
+        A = pixel_rows(G, self.camera.R, bodies, pw, xpos, jacp, jacr, pts.segments)
+        ref = tval
+        if opt.brightness_gain_offset:  # the previous frame's photometric fit
+            ref = self.gain[level][bodies] * ref + self.offset[level][bodies]
+        r = np.where(ok, ref - e, 0.0)  # −E_t (eq. 4)
+        rho = ok.astype(float)
+        if opt.robust:
+            rho[ok] = _huber_weights(r[ok], opt.huber_k)
+        return A, r, rho, e
+
+    def evidence(self, stacks, tpl: _Template, q) -> dict:
+        """This view's finest-level evidence at the final pose (combined by the tracker)."""
+        opt = self.opt
+        nbody = self.body.model.nbody
+        pts = tpl.points
+        pc = self.camera.to_camera(pts.world(*self.body.body_poses(q)))
+        uv = self.levels[0].project_camera(pc)
+        ok = inside(uv, self.camera.width, self.camera.height) & (pc[:, 2] > 0)
+        s = sample(stacks[0], np.where(ok[:, None], uv, 0.0))
+        e = s[:, 0]
+        T = tpl.values[0]
+        b = pts.body
+        ref = T
+        if opt.brightness_gain_offset:
+            ref = self.gain[0][b] * T + self.offset[0][b]
+        r = np.where(ok, ref - e, 0.0)
+        n_used = int(ok.sum())
+        rho = np.zeros(len(r))
+        rho[ok] = _huber_weights(r[ok], opt.huber_k) if opt.robust else 1.0
+        # per-body normalised cross-correlation of reference and image (gain/offset free)
+        w = ok.astype(float)
+        sw = np.bincount(b, weights=w, minlength=nbody)
+        n = np.maximum(sw, 1e-30)
+        mt = np.bincount(b, weights=w * T, minlength=nbody) / n
+        me = np.bincount(b, weights=w * e, minlength=nbody) / n
+        dt, de = T - mt[b], e - me[b]
+        stt = np.bincount(b, weights=w * dt * dt, minlength=nbody)
+        see = np.bincount(b, weights=w * de * de, minlength=nbody)
+        ste = np.bincount(b, weights=w * dt * de, minlength=nbody)
+        # bodies with enough points and texture in their reference
+        valid = (sw >= 20) & (stt / n > 0.02**2)
+        ncc_b = np.where(valid, ste / np.sqrt(np.maximum(stt * see, 1e-30)), np.nan)
+        return dict(
+            r=r,
+            ok=ok,
+            rho=rho,
+            n_used=n_used,
+            sq=float(np.sum(r**2)),
+            grad=np.hypot(s[ok, 1], s[ok, 2]),
+            sw=sw,
+            valid=valid,
+            ncc_b=ncc_b,
+            mismatch=valid & (ncc_b < opt.degraded_ncc),
+            sigma_r=1.4826 * float(np.median(np.abs(r[ok]))) if n_used else float("nan"),
+        )
+
+
+def _combined_normal_equations(blocks) -> tuple[np.ndarray, np.ndarray, float]:
+    """Normal equations ``(Σ AᵀρA, Σ Aᵀρr)`` of every view's pixel block and the scale of
+    the stacked block, ``s = ‖diag(√ρ) [A_1; A_2; …]‖_F = √(Σ s_v²)``; one view: its own."""
+    if len(blocks) == 1:
+        return normal_equations(*blocks[0])
+    M = g = 0.0
+    sq = 0.0
+    for A, r, rho in blocks:
+        M_v, g_v, _ = normal_equations(A, r, rho)
+        M, g = M + M_v, g + g_v
+        sq += float(np.einsum("ij,ij->i", A, A) @ rho) if len(A) else 0.0
+    return M, g, float(np.sqrt(sq)) if sq > 0 else 1.0
+
+
+class Tracker:
+    """Track an articulated body frame by frame (a streaming form of :func:`track`).
+
+    Parameters
+    ----------
+    camera : Camera, calibrated, of the frames' size; or a sequence of Cameras, one per
+        view (several cameras: every :meth:`step` then takes a tuple of frames, one per
+        camera in the same order; see docs/tracker.md)
+    model : BodyModel, the body; only its tracked joints move
+    q0 : ndarray of shape (nq,), the pose in the first frame
+    constraints : sequence of SiteConstraint, sites of ``model`` on world loci
+    options : TrackerOptions, default ``TrackerOptions()``
+
+    The first :meth:`step` takes the first frame (its pose is ``q0``); every later call
+    tracks the next frame. Memory does not grow with the number of frames. Close the
+    tracker (or use it as a context manager) to free its OpenGL contexts.
+
+    Examples
+    --------
+    >>> with geotrack.Tracker(camera, model, q0, constraints) as tracker:  # doctest: +SKIP
+    ...     for frame in frames:
+    ...         result = tracker.step(frame)
+    """
+
+    def __init__(
+        self,
+        camera: Camera | Sequence[Camera],
+        model: BodyModel,
+        q0,
+        constraints: Sequence[SiteConstraint] = (),
+        options: TrackerOptions | None = None,
+    ):
+        self.cameras = check_cameras(camera)
+        self.camera = self.cameras[0]
+        #: True when given a sequence of cameras: every step then takes a tuple of frames
+        self.multiview = not isinstance(camera, Camera)
+        self.body = check_model(model)
+        options = TrackerOptions() if options is None else options
+        if not isinstance(options, TrackerOptions):
+            raise GeoTrackError(f"options must be TrackerOptions; got {type(options).__name__}")
+        self.opt = options
+        self.q0 = self.body.check_qpos(q0, "q0")
+        self.constraints = check_constraints(constraints, self.body)
+        self.n_levels = options.pyramid_levels or max(
+            auto_pyramid_levels(c.width, c.height) for c in self.cameras
+        )
+        self.views = [_View(c, self.body, options, self.n_levels) for c in self.cameras]
+        self.index = -1
+        self._history: list[np.ndarray] = []  # the last two poses
+        self._n_first = 0
+        self._texture_first = float("nan")
+        self._body_names = ["world", *self.body.body_names]
+        limited = self.body.step_bounds(self.q0)
+        self._limited = np.isfinite(limited[0]) | np.isfinite(limited[1])
+
+    # -- lifetime ------------------------------------------------------------------------
+    def close(self) -> None:
+        for view in self.views:
+            view.close()
+
+    def __enter__(self) -> Tracker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     # -- one frame -----------------------------------------------------------------------
     def step(self, frame) -> FrameResult:
-        """Track one frame (the first call takes the first frame, at ``q0``)."""
-        frame = check_frame(frame, self.camera)
+        """Track one frame (the first call takes the first frame, at ``q0``); with several
+        cameras ``frame`` is a tuple of frames, one per camera."""
+        frames = check_view_frames(frame, self.cameras, self.multiview)
         start = time.perf_counter()
         self.index += 1
-        stacks = self._image_stacks(frame)
+        stacks = [v.image_stacks(f) for v, f in zip(self.views, frames, strict=True)]
         if self.index == 0:
             return self._first(stacks, start)
         opt = self.opt
-        prev = self._prev_stacks
         q_prev = self._history[-1]
         q_pred = q_prev
         if opt.constant_velocity and len(self._history) >= 2:
             q_pred = self.body.integrate(q_prev, self.body.difference(q_prev, self._history[-2]))
-        tpl = self._template
-        if not opt.reference:  # the previous frame at its estimated pose (the paper's E_t)
-            tpl = self._finish(self._new_template(prev, q_prev))
-            vis = np.ones(len(tpl.points), bool)
-        else:
-            vis = self._visible(tpl, q_pred)
-        fit = self._align(stacks, self._finish(tpl.subset(vis)) if not vis.all() else tpl, q_pred)
+        tpls, vis, used = [], [], []
+        for view in self.views:
+            tpl = view.template
+            if not opt.reference:  # the previous frame at its estimated pose (the paper's E_t)
+                tpl = view.finish(view.new_template(view.prev_stacks, q_prev))
+                v = np.ones(len(tpl.points), bool)
+            else:
+                v = view.visible(tpl, q_pred)
+            tpls.append(tpl)
+            vis.append(v)
+            used.append(view.finish(tpl.subset(v)) if not v.all() else tpl)
+        fit = self._align(stacks, used, q_pred)
         q = fit["q"]
         diag = FrameDiagnostics(
             iterations=fit["iterations"],
@@ -787,17 +928,20 @@ class Tracker:
         )
         issues = frame_issues(diag, opt)
         status = frame_status(issues)
-        rekeyed = ()
+        rekeyed = []
         if opt.reference:
             healthy = status is not FrameStatus.LOST  # DEGRADED frames may re-key
-            if opt.template_refresh and status is FrameStatus.OK:
-                tpl = self._refresh(tpl, stacks, q)
-            bodies = self._due(tpl, vis, q, q_pred, fit) if healthy else None
-            if bodies is not None and bodies.any():
-                tpl = self._rekey(tpl, stacks, q, q_pred, bodies)
-                rekeyed = tuple(self._body_names[b] for b in np.flatnonzero(bodies))
-            self._template = tpl
-        self._prev_stacks = stacks
+            for k, view in enumerate(self.views):
+                tpl = tpls[k]
+                if opt.template_refresh and status is FrameStatus.OK:
+                    tpl = view.refresh(tpl, stacks[k], q)
+                bodies = view.due(tpl, vis[k], q, q_pred, fit["mismatch"][k]) if healthy else None
+                if bodies is not None and bodies.any():
+                    tpl = view.rekey(tpl, stacks[k], q, q_pred, bodies)
+                    rekeyed += [self._body_names[b] for b in np.flatnonzero(bodies)]
+                view.template = tpl
+        for view, st in zip(self.views, stacks, strict=True):
+            view.prev_stacks = st
         self._push(q)
         if issues:
             log.warning(
@@ -810,7 +954,7 @@ class Tracker:
             diag,
             status=status,
             issues=issues,
-            rekeyed=rekeyed,
+            rekeyed=tuple(dict.fromkeys(rekeyed)),
             seconds=time.perf_counter() - start,
         )
         return FrameResult(self.index, q.copy(), diag)
@@ -820,25 +964,33 @@ class Tracker:
 
     def _first(self, stacks, start) -> FrameResult:
         q = self.body.clip(self.q0)
-        self._choose_resolution(q)
-        tpl = self._finish(self._new_template(stacks, q))
-        if len(tpl.points) == 0:
-            raise GeoTrackError(
-                "q0: the body model covers no pixels of the camera at the first pose; check "
-                "that camera and q0 belong to the frames (same world frame, body in view)"
-            )
-        s = sample(stacks[0], self._project(q, tpl.points, 0))
-        self._texture_first = float(np.mean(np.hypot(s[:, 1], s[:, 2])))
-        if not self._texture_first > 1e-4:
-            raise GeoTrackError(
-                "the first frame has no image gradient on the model (a blank or flat frame): "
-                "nothing to track; check the frames and q0"
-            )
-        self._template = tpl
-        self._n_first = len(tpl.points)
-        _, xmat = self.body.body_poses(q)
-        self._key_rot[:] = xmat
-        self._prev_stacks = stacks
+        several = len(self.views) > 1
+        grads = []
+        for k, view in enumerate(self.views):
+            which = f"camera {k} of {len(self.views)}" if several else "the camera"
+            view.choose_resolution(q)
+            tpl = view.finish(view.new_template(stacks[k], q))
+            if len(tpl.points) == 0:
+                raise GeoTrackError(
+                    f"q0: the body model covers no pixels of {which} at the first pose; check "
+                    "that camera and q0 belong to the frames (same world frame, body in view)"
+                )
+            s = sample(stacks[k][0], view.project(q, tpl.points, 0))
+            grad = np.hypot(s[:, 1], s[:, 2])
+            if not float(np.mean(grad)) > 1e-4:
+                frame = f"the first frame of {which}" if several else "the first frame"
+                raise GeoTrackError(
+                    f"{frame} has no image gradient on the model (a blank or flat frame): "
+                    "nothing to track; check the frames and q0"
+                )
+            grads.append(grad)
+            view.template = tpl
+            view.n_first = len(tpl.points)
+            _, xmat = self.body.body_poses(q)
+            view.key_rot[:] = xmat
+            view.prev_stacks = stacks[k]
+        self._texture_first = float(np.mean(np.concatenate(grads)))
+        self._n_first = sum(view.n_first for view in self.views)
         self._push(q)
         dist = constraint_distance(self.body, q, self.constraints)
         issues = ()
@@ -865,72 +1017,37 @@ class Tracker:
         )
         return FrameResult(0, q.copy(), diag)
 
-    def _project(self, q, points: ModelPoints, level: int) -> np.ndarray:
-        xpos, xmat = self.body.body_poses(q)
-        return self.levels[level].project_camera(self.camera.to_camera(points.world(xpos, xmat)))
-
-    def _due(self, tpl: _Template, vis, q, q_pred, fit) -> np.ndarray:
-        """(nbody,) bool: bodies to re-key after this frame."""
-        opt = self.opt
-        nbody = self.body.model.nbody
-        _, xmat = self.body.body_poses(q)
-        due = _rotation_deg(xmat, self._key_rot) > opt.rekey_rotation_deg
-        if opt.rekey_coverage > 0:
-            # points each body would get now (render at the prediction) vs key points seen
-            geom, _, keep = self._render(q_pred)
-            b = self.body.model.geom_bodyid[geom[keep]]
-            spacing = np.full(nbody, self._grid, float)
-            if opt.min_body_points > 0 and self._grid > 1:
-                counts = np.bincount(b, minlength=nbody)
-                spacing = np.clip(np.floor(np.sqrt(counts / opt.min_body_points)), 1, self._grid)
-            expected = np.bincount(b, minlength=nbody) / spacing**2
-            seen = np.bincount(tpl.points.body[vis], minlength=nbody)
-            due |= (expected >= 10) & (seen < opt.rekey_coverage * expected)
-        due[0] = False
-        # a body that disagrees with its reference keeps the key it may be recovered with
-        due &= ~fit["mismatch"]
-        return due & self.body.moving_bodies
-
-    def _align(self, stacks, tpl: _Template, q_pred: np.ndarray) -> dict:
-        """Gauss–Newton alignment of the frame to ``tpl`` from ``q_pred`` (eq. 9 per step),
-        then the frame's evidence at the final pose."""
+    def _align(self, stacks, tpls: list, q_pred: np.ndarray) -> dict:
+        """Gauss–Newton alignment of the frame (one per view) to the templates ``tpls``
+        from ``q_pred`` (eq. 9 per step, every view's pixel rows stacked), then the frame's
+        evidence at the final pose."""
         opt = self.opt
         body = self.body
-        R = self.camera.R
         q = q_pred.copy()
         iterations = 0
         nbody = body.model.nbody
-        gains = []  # per level, coarse to fine: (gain, offset) at the level's last iterate
+        views = self.views
+        gains = [[] for _ in views]  # per view, per level coarse to fine: (gain, offset)
         M_pix = None
         active = np.zeros(body.n_dofs, bool)
         use_bounds = opt.bounded_solve and self._limited.any()
         for level in reversed(range(self.n_levels)):
-            idx = tpl.levels[level] if level < len(tpl.levels) else None
-            pts = tpl.points if idx is None else tpl.points.subset(idx)
-            tval = tpl.values[level] if idx is None else tpl.values[level][idx]
-            bodies = pts.body
-            cam = self.levels[level]
+            chosen = []
+            for tpl in tpls:
+                idx = tpl.levels[level] if level < len(tpl.levels) else None
+                pts = tpl.points if idx is None else tpl.points.subset(idx)
+                tval = tpl.values[level] if idx is None else tpl.values[level][idx]
+                chosen.append((pts, tval))
             for _ in range(opt.iterations):
-                xpos, xmat, jacp, jacr = body.body_jacobians(q)
-                pw = pts.world(xpos, xmat)
-                pc = self.camera.to_camera(pw)
-                uv = cam.project_camera(pc)
-                # points that leave the image keep their row, with weight 0 (arrays stay
-                # sorted by body, so rows are built per body in contiguous runs)
-                ok = inside(uv, cam.width, cam.height) & (pc[:, 2] > 0)
-                s = sample(stacks[level], np.where(ok[:, None], uv, 0.0))
-                e, ex, ey = s[:, 0], s[:, 1], s[:, 2]
-                G = gradient_vectors(cam, pc, ex, ey)
-                A = pixel_rows(G, R, bodies, pw, xpos, jacp, jacr, pts.segments)
-                ref = tval
-                if opt.brightness_gain_offset:  # the previous frame's photometric fit
-                    ref = self.gain[level][bodies] * ref + self.offset[level][bodies]
-                r = np.where(ok, ref - e, 0.0)  # −E_t (eq. 4)
-                rho = ok.astype(float)
-                if opt.robust:
-                    rho[ok] = _huber_weights(r[ok], opt.huber_k)
+                kin = body.body_jacobians(q)
+                jacp = kin[2]
+                rows = [
+                    view.rows(st, level, pts, tval, kin)
+                    for view, st, (pts, tval) in zip(views, stacks, chosen, strict=True)
+                ]
                 C, c, w = constraint_rows(body, q, self.constraints)
-                M_pix, g_pix, scale = normal_equations(A, r, rho)
+                blocks = [(A, r, rho) for A, r, rho, _ in rows]
+                M_pix, g_pix, scale = _combined_normal_equations(blocks)
                 M, g, mu = stack_constraints(M_pix, g_pix, scale, C, c, w, damping=opt.damping)
                 if use_bounds:
                     lo, hi = body.step_bounds(q)
@@ -947,15 +1064,20 @@ class Tracker:
                 q = body.integrate(q, dq)
                 if big < opt.step_tolerance:
                     break
-            if opt.brightness_gain_offset and len(e):
-                gains.append(_fit_gain_offset(e, tval, bodies, rho, nbody))
+            if opt.brightness_gain_offset:
+                for k, ((_, _, rho, e), (pts, tval)) in enumerate(zip(rows, chosen, strict=True)):
+                    if len(e):
+                        gains[k].append(_fit_gain_offset(e, tval, pts.body, rho, nbody))
         if np.max(np.abs(body.difference(q, q_pred)), initial=0.0) > opt.max_frame_motion:
             return self._failed(q_pred, iterations, "diverged")
-        if len(gains) == self.n_levels:
-            self.gain = [g for g, _ in reversed(gains)]
-            self.offset = [o for _, o in reversed(gains)]
-        out = self._evidence(stacks, tpl, q, M_pix, mu, A)
-        out.update(self._sensitivity(q, M, A, rho, jacp, out["sigma_r"]))
+        for view, fitted in zip(views, gains, strict=True):
+            if len(fitted) == self.n_levels:
+                view.gain = [g for g, _ in reversed(fitted)]
+                view.offset = [o for _, o in reversed(fitted)]
+        A_last = [A for A, _, _, _ in rows]
+        out = self._evidence(stacks, tpls, q, M_pix, mu, A_last)
+        rho_last = [rho for _, _, rho, _ in rows]
+        out.update(self._sensitivity(q, M, A_last, rho_last, jacp, out["sigma_r"]))
         names = [self.body.joint_names[j] for j in self._dof_joints[active]]
         out.update(q=q, iterations=iterations, issues=[], active_limits=tuple(names))
         return out
@@ -980,57 +1102,41 @@ class Tracker:
             texture=float("nan"),
             pull_px=float("nan"),
             active_limits=(),
-            mismatch=np.zeros(nbody, bool),
+            mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
             site_sensitivity=float("nan"),
         )
 
-    def _evidence(self, stacks, tpl: _Template, q, M_pix, mu, A_last) -> dict:
+    def _evidence(self, stacks, tpls: list, q, M_pix, mu, A_last) -> dict:
         """What the finest level says about the final pose: residual, inliers, per-body
-        correlation with the reference, texture, and the image's pull on the constraints."""
-        opt = self.opt
+        correlation with the reference, texture, and the image's pull on the constraints.
+        Several views: pooled over every view's points (the residual and texture over all
+        points; the correlation point-weighted over every (view, body), the worst of them
+        for ``ncc_min``; the pull the largest in any view)."""
         nbody = self.body.model.nbody
-        pts = tpl.points
-        pc = self.camera.to_camera(pts.world(*self.body.body_poses(q)))
-        uv = self.levels[0].project_camera(pc)
-        ok = inside(uv, self.camera.width, self.camera.height) & (pc[:, 2] > 0)
-        s = sample(stacks[0], np.where(ok[:, None], uv, 0.0))
-        e = s[:, 0]
-        T = tpl.values[0]
-        b = pts.body
-        ref = T
-        if opt.brightness_gain_offset:
-            ref = self.gain[0][b] * T + self.offset[0][b]
-        r = np.where(ok, ref - e, 0.0)
-        n_used = int(ok.sum())
-        residual = float(np.sqrt(np.sum(r**2) / n_used)) if n_used else float("nan")
-        rho = np.zeros(len(r))
-        rho[ok] = _huber_weights(r[ok], opt.huber_k) if opt.robust else 1.0
-        inliers = float(np.mean(rho[ok] >= 1.0)) if n_used else float("nan")
-        texture = float(np.mean(np.hypot(s[ok, 1], s[ok, 2]))) if n_used else 0.0
-        # per-body normalised cross-correlation of reference and image (gain/offset free)
-        w = ok.astype(float)
-        sw = np.bincount(b, weights=w, minlength=nbody)
-        n = np.maximum(sw, 1e-30)
-        mt = np.bincount(b, weights=w * T, minlength=nbody) / n
-        me = np.bincount(b, weights=w * e, minlength=nbody) / n
-        dt, de = T - mt[b], e - me[b]
-        stt = np.bincount(b, weights=w * dt * dt, minlength=nbody)
-        see = np.bincount(b, weights=w * de * de, minlength=nbody)
-        ste = np.bincount(b, weights=w * dt * de, minlength=nbody)
-        # bodies with enough points and texture in their reference
-        valid = (sw >= 20) & (stt / n > 0.02**2)
-        ncc_b = np.where(valid, ste / np.sqrt(np.maximum(stt * see, 1e-30)), np.nan)
+        views = zip(self.views, stacks, tpls, strict=True)
+        parts = [view.evidence(st, tpl, q) for view, st, tpl in views]
+        n_used = sum(p["n_used"] for p in parts)
+        sq = sum(p["sq"] for p in parts)
+        residual = float(np.sqrt(sq / n_used)) if n_used else float("nan")
+        inl = np.concatenate([p["rho"][p["ok"]] >= 1.0 for p in parts])
+        inliers = float(np.mean(inl)) if n_used else float("nan")
+        grad = np.concatenate([p["grad"] for p in parts])
+        texture = float(np.mean(grad)) if n_used else 0.0
+        valid = np.concatenate([p["valid"] for p in parts])
+        sw = np.concatenate([p["sw"] for p in parts])
+        ncc_b = np.concatenate([p["ncc_b"] for p in parts])
         if valid.any():
             ncc = float(np.sum(ncc_b[valid] * sw[valid]) / np.sum(sw[valid]))
             worst = int(np.nanargmin(ncc_b))
-            ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst]
+            ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
-        mismatch = valid & (ncc_b < opt.degraded_ncc)
-        pull = self._image_pull(q, M_pix, mu, A_last, rho * r) if self.constraints else np.nan
+        pull = np.nan
+        if self.constraints:
+            pull = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
         return dict(
-            sigma_r=1.4826 * float(np.median(np.abs(r[ok]))) if n_used else float("nan"),
+            sigma_r=[p["sigma_r"] for p in parts],
             residual=residual,
             n_used=n_used,
             inliers=inliers,
@@ -1038,7 +1144,7 @@ class Tracker:
             ncc=ncc if n_used else 0.0,
             ncc_min=ncc_min,
             ncc_min_body=ncc_min_body,
-            mismatch=mismatch,
+            mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,
         )
 
@@ -1050,17 +1156,20 @@ class Tracker:
         standard deviation (residuals independent, shrinking with 1/√N) this bounds a
         coherent residual — shading, resampling, a slightly wrong model — the kind that
         biases a direct alignment. Body origins (mean over moving bodies) and constrained
-        sites (largest)."""
+        sites (largest). ``A``, ``rho``, ``sigma_r``: per view (each view's rows with its
+        own σ; a view without points is left out)."""
         try:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
             return dict(sensitivity=float("nan"), site_sensitivity=float("nan"))
-        Aw = A * rho[:, None]
+        blocks = [(s, A_v * rho_v[:, None]) for s, A_v, rho_v in zip(sigma_r, A, rho, strict=True)]
+        seen = [(s, Aw) for s, Aw in blocks if not math.isnan(s)]
+        blocks = seen or blocks
 
         def bound(J):  # (k, 3, n) -> (k,)
             X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)  # (n, 3k)
-            per_axis = sigma_r * np.abs(Aw @ X).sum(axis=0).reshape(len(J), 3)
-            return np.linalg.norm(per_axis, axis=1)
+            per_axis = sum(s * np.abs(Aw @ X).sum(axis=0) for s, Aw in blocks)
+            return np.linalg.norm(per_axis.reshape(len(J), 3), axis=1)
 
         moving = np.flatnonzero(self.body.moving_bodies)
         body = float(np.mean(bound(jacp[moving]))) if len(moving) else float("nan")
@@ -1072,20 +1181,24 @@ class Tracker:
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
         """Pixels a constrained site would move if the image alone took one more
-        Gauss–Newton step from the final pose (the rows of the last linearisation)."""
-        if M_pix is None or A_last is None or len(A_last) != len(weighted_r):
+        Gauss–Newton step from the final pose (the rows of the last linearisation); the
+        largest in any view."""
+        if M_pix is None or any(len(A) != len(r) for A, r in zip(A_last, weighted_r, strict=True)):
             return float("nan")
-        g = A_last.T @ weighted_r
+        g = sum(A.T @ r for A, r in zip(A_last, weighted_r, strict=True))
         try:
             dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M_pix + mu * np.eye(len(g))), g)
         except (np.linalg.LinAlgError, ValueError):
             return float("nan")
         sites = [c.site for c in self.constraints]
         p, jac = self.body.site_jacobians(q, sites)
-        pc = self.camera.to_camera(p)
-        moved = self.camera.to_camera(p + jac @ dq)
-        du = self.camera.project_camera(moved) - self.camera.project_camera(pc)
-        return float(np.max(np.linalg.norm(du, axis=1)))
+        pulls = []
+        for cam in self.cameras:
+            pc = cam.to_camera(p)
+            moved = cam.to_camera(p + jac @ dq)
+            du = cam.project_camera(moved) - cam.project_camera(pc)
+            pulls.append(np.max(np.linalg.norm(du, axis=1)))
+        return float(np.max(pulls))
 
 
 def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
@@ -1127,7 +1240,7 @@ def _fit_gain_offset(e, T, bodies, rho, nbody):
 
 def track(
     frames,
-    camera: Camera,
+    camera: Camera | Sequence[Camera],
     model: BodyModel,
     q0,
     *,
@@ -1140,8 +1253,10 @@ def track(
     Parameters
     ----------
     frames : ndarray of shape (T, H, W, 3) or (T, H, W), uint8 or float brightness in
-        [0, 1]; or any iterable of such frames (a video reader), which is not held in memory
-    camera : Camera, calibrated, of size W x H
+        [0, 1]; or any iterable of such frames (a video reader), which is not held in memory.
+        With several cameras: a sequence of such clips, one per camera, all of T frames
+    camera : Camera, calibrated, of size W x H; or a sequence of Cameras, one per clip of
+        ``frames`` (every view's pixel rows are stacked in eq. 9; docs/tracker.md)
     model : BodyModel, the body; only its tracked joints move
     q0 : ndarray of shape (nq,), the pose in frame 0
     constraints : sequence of SiteConstraint, sites of ``model`` on world loci
@@ -1152,16 +1267,19 @@ def track(
     -------
     TrackResult
     """
-    check_camera(camera)
+    check_cameras(camera)
     return drive(Tracker(camera, model, q0, constraints, options), frames, callback)
 
 
 def drive(tracker, frames, callback: Callable[[int], None] | None = None) -> TrackResult:
     """The per-frame driver every tracker shares: feed ``frames`` (an array or any iterable
-    of frames) to ``tracker.step`` one by one, collect poses and diagnostics, close the
-    tracker (also on error) and return the :class:`TrackResult`."""
+    of frames; for a tracker of several cameras a sequence of such clips, one per camera)
+    to ``tracker.step`` one by one, collect poses and diagnostics, close the tracker (also
+    on error) and return the :class:`TrackResult`."""
     with tracker:
-        if isinstance(frames, np.ndarray | list | tuple):
+        if getattr(tracker, "multiview", False):
+            frames = view_frames(frames, tracker.cameras)
+        elif isinstance(frames, np.ndarray | list | tuple):
             frames = check_frames(frames, tracker.camera)
         qs, diags = [], []
         for frame in frames:

@@ -11,7 +11,16 @@ from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
 from geotrack.surfaces import SiteConstraint
 
-__all__ = ["check_camera", "check_model", "check_frame", "check_frames", "check_constraints"]
+__all__ = [
+    "check_camera",
+    "check_cameras",
+    "check_model",
+    "check_frame",
+    "check_frames",
+    "check_view_frames",
+    "view_frames",
+    "check_constraints",
+]
 
 
 def check_camera(camera) -> Camera:
@@ -23,6 +32,26 @@ def check_camera(camera) -> Camera:
             "each frame with u = camera.undistorter(), frame = u(frame), and pass u.camera"
         )
     return camera
+
+
+def check_cameras(camera) -> tuple[Camera, ...]:
+    """One Camera, or a non-empty sequence of them (one per view), as a tuple."""
+    if isinstance(camera, Camera):
+        return (check_camera(camera),)
+    if not isinstance(camera, list | tuple) or not camera:
+        raise GeoTrackError(
+            f"camera must be a geotrack.Camera or a non-empty list of them (one per view); "
+            f"got {type(camera).__name__}{' (empty)' if isinstance(camera, list | tuple) else ''}"
+        )
+    return tuple(_for_camera(k, len(camera), check_camera, c) for k, c in enumerate(camera))
+
+
+def _for_camera(k: int, n: int, check, *args):
+    """``check(*args)``, its error prefixed with the camera it concerns."""
+    try:
+        return check(*args)
+    except GeoTrackError as err:
+        raise GeoTrackError(f"camera {k} of {n}: {err}") from err
 
 
 def check_model(model) -> BodyModel:
@@ -82,6 +111,58 @@ def check_frames(frames, camera: Camera) -> np.ndarray:
     _check_size(arr.shape[1:3], camera, "frames are")
     _check_pixels(arr, "frames")
     return arr
+
+
+def check_view_frames(frame, cameras, multiview: bool = True) -> tuple[np.ndarray, ...]:
+    """One step's frames: with ``multiview`` a tuple (or list) of one frame per camera,
+    else one frame (as a 1-tuple)."""
+    if not multiview:
+        return (check_frame(frame, cameras[0]),)
+    n = len(cameras)
+    if not isinstance(frame, list | tuple) or len(frame) != n:
+        got = f"{len(frame)} frames" if isinstance(frame, list | tuple) else type(frame).__name__
+        raise GeoTrackError(
+            f"with {n} cameras a step takes a tuple of {n} frames, one per camera; got {got}"
+        )
+    return tuple(
+        _for_camera(k, n, check_frame, f, c) for k, (f, c) in enumerate(zip(frame, cameras))
+    )
+
+
+def view_frames(frames, cameras):
+    """The clips of several cameras (a list or tuple of one clip per camera, each an array
+    or any iterable of frames) as an iterator of per-step tuples; clips of different
+    lengths are an error (arrays: before any work; streams: when the first one ends)."""
+    n = len(cameras)
+    if not isinstance(frames, list | tuple) or len(frames) != n:
+        got = f"{len(frames)} clips" if isinstance(frames, list | tuple) else type(frames).__name__
+        raise GeoTrackError(
+            f"with {n} cameras frames must be a list of {n} clips, one per camera in the "
+            f"cameras' order; got {got}"
+        )
+    clips = [
+        _for_camera(k, n, check_frames, f, c) if isinstance(f, np.ndarray | list | tuple) else f
+        for k, (f, c) in enumerate(zip(frames, cameras))
+    ]
+    lengths = [len(c) for c in clips if isinstance(c, np.ndarray)]
+    if len(set(lengths)) > 1:
+        raise GeoTrackError(
+            f"the cameras' clips have different numbers of frames "
+            f"({', '.join(map(str, lengths))}); give every camera the same, synchronised frames"
+        )
+    return _zipped(clips)
+
+
+def _zipped(clips):
+    try:
+        yield from zip(*clips, strict=True)
+    except ValueError as err:
+        if "zip()" not in str(err):
+            raise
+        raise GeoTrackError(
+            "the cameras' clips have different numbers of frames; give every camera the "
+            "same, synchronised frames"
+        ) from err
 
 
 def check_constraints(constraints, model: BodyModel) -> tuple[SiteConstraint, ...]:
