@@ -24,8 +24,8 @@ import numpy as np
 import geotrack  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
-from sim_scenes import _cache, _render
-from sim_scenes._scene import Motion, render_motion_impl
+from sim_scenes import _cache, _render, _scene
+from sim_scenes._scene import MAX_CAMERAS, Motion, render_motion_impl
 from sim_scenes.sequence import Sequence
 
 __all__ = ["names", "render", "render_motion", "scene_module", "Sequence", "Motion"]
@@ -71,6 +71,7 @@ def render(
     noise_sigma: float = 0.0,
     shading: bool = True,
     cache: bool = True,
+    n_cameras: int = 1,
 ) -> Sequence:
     """Render registered scene ``name`` (see :func:`names`).
 
@@ -90,6 +91,13 @@ def render(
         constancy holds exactly).
     cache : bool
         Read/write the sequence in ``$GEOTRACK_CACHE`` (default ``~/.cache/geotrack``).
+    n_cameras : int
+        1 to 4 static cameras: the scene's own first, the others at its distance from the
+        subject, rotated about the subject's vertical axis by 90, -90 and 180 degrees,
+        each aimed at and framing the subject over the clip
+        (:func:`sim_scenes._scene.extra_cameras`). ``seq.cameras`` / ``seq.views`` hold
+        them all; the first camera's render is exactly the one-camera render (its depth
+        and segmentation are the only ones kept).
     """
     module = scene_module(name)
     base, transform = _VARIANTS.get(name, (name, None))
@@ -101,6 +109,7 @@ def render(
         d["width"] if width is None else width, d["height"] if height is None else height
     )
     seed = _check_int("seed", seed, 0, 2**32 - 1)
+    n_cameras = _check_int("n_cameras", n_cameras, 1, MAX_CAMERAS)
     if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
         raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
     if noise_sigma > 0:
@@ -114,11 +123,19 @@ def render(
             seed=seed,
             shading=shading,
             cache=cache,
+            n_cameras=n_cameras,
         )
         rng = np.random.default_rng([seed, 0x5EED])
         frames = _render.add_noise(clean.frames, float(noise_sigma), rng)
+        extra = tuple(  # each further camera its own draw
+            _render.add_noise(v, float(noise_sigma), np.random.default_rng([seed, 0x5EED, k]))
+            for k, v in enumerate(clean.extra_views, start=1)
+        )
         return dataclasses.replace(
-            clean, frames=frames, config={**clean.config, "noise_sigma": float(noise_sigma)}
+            clean,
+            frames=frames,
+            extra_views=extra,
+            config={**clean.config, "noise_sigma": float(noise_sigma)},
         )
     config = {
         "scene": base,  # a variant is its base scene's render, and shares its cache entry
@@ -130,6 +147,8 @@ def render(
         "noise_sigma": float(noise_sigma),
         "shading": bool(shading),
     }
+    if n_cameras > 1:  # absent for one camera: its cache key stays what it was
+        config["n_cameras"] = n_cameras
     path = _cache.path_for(config)
     seq = None
     if cache:
@@ -139,6 +158,30 @@ def render(
             seq = Sequence.load(path)
         except GeoTrackError as err:  # damaged, truncated, empty or an older format
             log.warning("re-rendering: cached sequence %s is unreadable (%s)", path, err)
+    if seq is None and n_cameras > 1:
+        # the first camera is the one-camera render (from the cache when it is there)
+        single = render(
+            base,
+            n_frames=n_frames,
+            width=width,
+            height=height,
+            seed=seed,
+            shading=shading,
+            cache=cache,
+        )
+        motion = module.build(
+            n_frames=n_frames, width=width, height=height, fps=d["fps"], seed=seed
+        )
+        cameras = _scene.extra_cameras(motion, n_cameras)
+        views = _scene.render_views(motion, cameras, shading=shading, progress=f"render {base}")
+        seq = dataclasses.replace(
+            single,
+            extra_views=views,
+            extra_cameras=cameras,
+            config={**single.config, "n_cameras": n_cameras},
+        )
+        if cache:
+            seq.save(path)
     if seq is None:
         motion = module.build(
             n_frames=n_frames, width=width, height=height, fps=d["fps"], seed=seed

@@ -132,12 +132,17 @@ def code_version() -> str:
 
 
 def key(config: dict) -> str:
-    """The cache key of a render ``config`` (a dict with the :data:`KEY_FIELDS`)."""
+    """The cache key of a render ``config`` (a dict with the :data:`KEY_FIELDS`, and
+    ``n_cameras`` for a render of several cameras: one camera keeps the key it had before
+    there were several)."""
     import mujoco  # after geotrack chose the backend (imported above)
 
+    fields = {k: config[k] for k in KEY_FIELDS}
+    if config.get("n_cameras", 1) != 1:
+        fields["n_cameras"] = config["n_cameras"]
     payload = json.dumps(
         {
-            "config": {k: config[k] for k in KEY_FIELDS},
+            "config": fields,
             "code": code_version(),
             "mujoco": mujoco.__version__,
             "gl": _gl.backend(),

@@ -17,12 +17,17 @@ import json
 import logging
 from dataclasses import dataclass, field
 
-import numpy as np
+from geotrack import _gl
 
-from geotrack.camera import Camera
-from geotrack.errors import GeoTrackError
-from sim_scenes import _render, body
-from sim_scenes.sequence import Sequence
+_gl.select_backend()  # before mujoco is imported
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from geotrack.camera import Camera  # noqa: E402
+from geotrack.errors import GeoTrackError  # noqa: E402
+from sim_scenes import _render, body  # noqa: E402
+from sim_scenes.sequence import Sequence  # noqa: E402
 
 _log = logging.getLogger(__name__)
 
@@ -53,6 +58,10 @@ class Motion:
     prior : tuple of geotrack.SurfacePrior
         What a user can honestly state about the constraints: which sites share a
         surface, its family, known directions; no measured value.
+    up : tuple of 3 floats
+        The subject's vertical axis, about which the extra cameras of
+        ``render(n_cameras=N)`` are placed (ski: the slope normal, so that every camera
+        stays as high above the snow as the first).
     """
 
     scene_xml: str
@@ -64,6 +73,90 @@ class Motion:
     params: dict = field(default_factory=dict)
     env_qpos: dict = field(default_factory=dict)
     prior: tuple = ()
+    up: tuple = (0.0, 0.0, 1.0)
+
+
+#: Azimuths (degrees, about ``Motion.up`` through the first camera's target) of the
+#: cameras of a render with N cameras: the scene's own first, then one on each side, then
+#: one opposite.
+VIEW_AZIMUTHS_DEG = (0.0, 90.0, -90.0, 180.0)
+MAX_CAMERAS = len(VIEW_AZIMUTHS_DEG)
+
+
+def _rotation(axis, angle_deg: float) -> np.ndarray:
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    a = np.radians(angle_deg)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+
+
+def extra_cameras(motion: Motion, n_cameras: int, *, margin: float = 1.08) -> tuple:
+    """The cameras 2..N of a render with ``n_cameras`` (deterministic: a function of the
+    motion, hence of the scene's seed and clip).
+
+    Camera k sits at the first camera's distance from its target (the point of its
+    optical axis nearest the body's mean position over the clip), rotated about
+    ``motion.up`` through the target by :data:`VIEW_AZIMUTHS_DEG` [k], with level image
+    rows (world z up). Like the scenes' own cameras it is aimed at the centre of the
+    body's angular extent over the clip and its field of view is fitted to that extent
+    (``margin`` around it), since the subject's path looks wider from the side."""
+    cam0 = motion.camera
+    model = _render.compile_xml(motion.body_xml, "body_xml")
+    data = mujoco.MjData(model)
+    qpos = np.asarray(motion.qpos, float)
+    pts, rad = [], []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pts.append(data.geom_xpos.copy())
+        rad.append(model.geom_rbound.copy())
+    pts, rad = np.concatenate(pts), np.concatenate(rad)
+    eye0, axis = cam0.center, cam0.R[2]
+    target = eye0 + axis * float(axis @ (pts.mean(axis=0) - eye0))
+    w, h = cam0.width, cam0.height
+    out = []
+    for k in range(1, n_cameras):
+        eye = target + _rotation(motion.up, VIEW_AZIMUTHS_DEG[k]) @ (eye0 - target)
+        aim = target
+        for _ in range(3):  # aim at the centre of the angular bounding box
+            cam = _render.look_at(eye, aim, fovy=40.0, width=w, height=h)
+            xc = cam.to_camera(pts)
+            tx = np.concatenate([(xc[:, 0] - rad) / xc[:, 2], (xc[:, 0] + rad) / xc[:, 2]])
+            ty = np.concatenate([(xc[:, 1] - rad) / xc[:, 2], (xc[:, 1] + rad) / xc[:, 2]])
+            mid = np.array([(tx.min() + tx.max()) / 2, (ty.min() + ty.max()) / 2, 1.0])
+            aim = eye + cam.R.T @ mid
+            half_x, half_y = (tx.max() - tx.min()) / 2, (ty.max() - ty.min()) / 2
+        tan_half = margin * max(half_y, half_x * h / w)
+        fovy = float(np.degrees(2 * np.arctan(tan_half)))
+        out.append(_render.look_at(eye, aim, fovy=fovy, width=w, height=h))
+    return tuple(out)
+
+
+def render_views(
+    motion: Motion,
+    cameras,
+    *,
+    body_separate: bool = True,
+    shading: bool = True,
+    progress: str | None = None,
+) -> tuple:
+    """RGB frames (T, H, W, 3) uint8 of ``motion`` from each of ``cameras`` (the same
+    scene, lighting and trajectory as :func:`render_motion_impl`; no noise)."""
+    body_model = _render.compile_xml(motion.body_xml, "body_xml")
+    qpos = check_qpos(motion.qpos, body_model.nq, [])
+    out = []
+    for k, camera in enumerate(cameras):
+        root = body.parse(motion.scene_xml, "scene_xml")
+        if body_separate:
+            root = body.merge(root, body.parse(motion.body_xml, "body_xml"))
+        _render.add_camera(root, camera)
+        model = _render.compile_xml(body.to_string(root), "scene_xml merged with body_xml")
+        _render.set_lighting(model, shading)
+        label = f"{progress} view {k + 1}" if progress else None
+        with _render.SceneRenderer(model, body_model, camera.width, camera.height) as r:
+            frames, _, _ = r.render_all(qpos, motion.env_qpos, progress=label)
+        out.append(frames)
+    return tuple(out)
 
 
 def check_qpos(qpos, nq: int, joint_names) -> np.ndarray:

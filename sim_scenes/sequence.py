@@ -73,6 +73,14 @@ class Sequence:
     prior : tuple of geotrack.SurfacePrior
         What a user knows without measuring: which sites share a surface, its family and
         any known direction (for surface estimation, sec. 3). Never a true surface.
+    extra_views : tuple of ndarray of shape (T, H_k, W_k, 3), uint8
+        Frames of the cameras after the first (``sim_scenes.render(n_cameras=N)``); empty
+        for one camera. ``depth`` and ``segmentation`` are of the first camera only.
+    extra_cameras : tuple of geotrack.Camera
+        Their cameras, one per extra view.
+
+    ``views`` and ``cameras`` are every camera's frames and camera, the first camera's
+    (``frames``, ``camera``) first.
     """
 
     frames: np.ndarray
@@ -88,6 +96,8 @@ class Sequence:
     segmentation: np.ndarray = field(default=None)
     config: dict = field(default_factory=dict)
     prior: tuple = ()
+    extra_views: tuple = ()
+    extra_cameras: tuple = ()
 
     def __post_init__(self):
         frames = np.asarray(self.frames)
@@ -126,6 +136,21 @@ class Sequence:
                 f"got {[type(p).__name__ for p in prior]}"
             )
         object.__setattr__(self, "prior", prior)
+        views = tuple(np.asarray(v) for v in self.extra_views)
+        cams = tuple(self.extra_cameras)
+        if len(views) != len(cams) or not all(isinstance(c, Camera) for c in cams):
+            raise GeoTrackError(
+                f"Sequence extra_views and extra_cameras must pair up (one geotrack.Camera "
+                f"per view); got {len(views)} views and {[type(c).__name__ for c in cams]}"
+            )
+        for k, (v, c) in enumerate(zip(views, cams), start=1):
+            if v.dtype != np.uint8 or v.shape != (T, c.height, c.width, 3):
+                raise GeoTrackError(
+                    f"Sequence view {k} must be uint8 of shape {(T, c.height, c.width, 3)} "
+                    f"(its camera's size); got {v.dtype} {v.shape}"
+                )
+        object.__setattr__(self, "extra_views", views)
+        object.__setattr__(self, "extra_cameras", cams)
         if self.depth is not None:
             object.__setattr__(self, "depth", np.asarray(self.depth, dtype=np.float32))
         if self.segmentation is not None:
@@ -135,9 +160,19 @@ class Sequence:
     def n_frames(self) -> int:
         return self.frames.shape[0]
 
+    @property
+    def views(self) -> tuple:
+        """Every camera's frames, (T, H, W, 3) uint8 each; ``views[0] is frames``."""
+        return (self.frames, *self.extra_views)
+
+    @property
+    def cameras(self) -> tuple:
+        """Every camera; ``cameras[0] is camera``."""
+        return (self.camera, *self.extra_cameras)
+
     def metadata(self) -> dict:
-        """Everything but the arrays, JSON-ready."""
-        return {
+        """Everything but the arrays, JSON-ready (``extra_cameras`` only when there are)."""
+        meta = {
             "format_version": FORMAT_VERSION,
             "joint_names": self.joint_names,
             "fps": self.fps,
@@ -149,6 +184,9 @@ class Sequence:
             "config": self.config,
             "prior": [p.to_dict() for p in self.prior],
         }
+        if self.extra_cameras:
+            meta["extra_cameras"] = [c.to_dict() for c in self.extra_cameras]
+        return meta
 
     def save(self, path) -> Path:
         """Write the sequence to ``path`` (a .npz file) atomically; returns the path."""
@@ -161,6 +199,8 @@ class Sequence:
             arrays["depth"] = self.depth
         if self.segmentation is not None:
             arrays["segmentation"] = self.segmentation
+        for k, view in enumerate(self.extra_views, start=1):
+            arrays[f"frames_{k}"] = view
         atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
         return path
 
@@ -178,6 +218,8 @@ class Sequence:
         with _reading(path) as z:
             meta = _metadata(z, path)
             arrays = {name: z[name] for name in _ARRAYS if name in z.files}
+            extra = meta.get("extra_cameras", [])
+            views = tuple(z[f"frames_{k}"] for k in range(1, len(extra) + 1))
             return cls(
                 frames=arrays["frames"],
                 qpos=arrays["qpos"],
@@ -192,10 +234,13 @@ class Sequence:
                 segmentation=arrays.get("segmentation"),
                 config=meta["config"],
                 prior=tuple(SurfacePrior.from_dict(p) for p in meta["prior"]),
+                extra_views=views,
+                extra_cameras=tuple(Camera.from_dict(c) for c in extra),
             )
 
 
 _ARRAYS = ("frames", "qpos", "depth", "segmentation")
+_VIEW = re.compile(r"^frames_[1-9][0-9]*$")  # the frames of the cameras after the first
 
 
 @contextlib.contextmanager
@@ -205,7 +250,7 @@ def _reading(path: Path) -> Iterator[np.lib.npyio.NpzFile]:
         raise GeoTrackError(f"no sequence file at {str(path)!r}")
     try:  # our own file object: np.load leaves its own open when a zip header is bad
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
-            unknown = set(z.files) - {*_ARRAYS, "meta"}
+            unknown = {f for f in z.files if not _VIEW.match(f)} - {*_ARRAYS, "meta"}
             if unknown:  # e.g. a flipped bit in a name: "depth" would read as missing
                 raise KeyError(f"unknown members {sorted(unknown)}")
             yield z

@@ -413,4 +413,5 @@ def build(
         tracked_joints=TRACKED_JOINTS,
         params={"ski": asdict(p), "noise_length_m": noise_length},
         prior=(SurfacePrior(SKI_SITES, "plane"),),
+        up=tuple(float(v) for v in plane.normal),
     )
