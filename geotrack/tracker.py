@@ -862,6 +862,7 @@ class Tracker:
         self.views = [_View(c, self.body, options, self.n_levels) for c in self.cameras]
         self.index = -1
         self._history: list[np.ndarray] = []  # the last two poses
+        self._logged: tuple[str, ...] = ()  # the issues last logged (a run is logged once)
         self._n_first = 0
         self._texture_first = float("nan")
         self._body_names = ["world", *self.body.body_names]
@@ -943,13 +944,7 @@ class Tracker:
         for view, st in zip(self.views, stacks, strict=True):
             view.prev_stacks = st
         self._push(q)
-        if issues:
-            log.warning(
-                "frame %d: %s (%s)",
-                self.index,
-                status.name,
-                "; ".join(f"{i}: {ISSUES[i][1]}" for i in issues),
-            )
+        self._log_status(status, issues)
         diag = dataclasses.replace(
             diag,
             status=status,
@@ -958,6 +953,21 @@ class Tracker:
             seconds=time.perf_counter() - start,
         )
         return FrameResult(self.index, q.copy(), diag)
+
+    def _log_status(self, status: FrameStatus, issues: tuple[str, ...]) -> None:
+        """A warning when the frame's issues change (not one per frame of a long run of the
+        same issues), an info line when the track is OK again; every frame's status is in
+        its diagnostics."""
+        if issues and issues != self._logged:
+            log.warning(
+                "frame %d: %s (%s); logged again when the status changes",
+                self.index,
+                status.name,
+                "; ".join(f"{i}: {ISSUES[i][1]}" for i in issues),
+            )
+        elif not issues and self._logged:
+            log.info("frame %d: OK again", self.index)
+        self._logged = issues
 
     def _push(self, q) -> None:
         self._history = [*self._history[-1:], np.array(q)]

@@ -297,6 +297,12 @@ def _(ctx):
     return raises(geotrack.track, d.frames, d.camera.K, _model(d), d.qpos[0])
 
 
+@case("cameras-clips")
+def _(ctx):
+    d = ctx.door
+    return raises(geotrack.track, d.frames, [d.camera, d.camera], _model(d), d.qpos[0])
+
+
 @case("camera-distorted")
 def _(ctx):
     d = ctx.door

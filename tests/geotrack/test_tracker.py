@@ -132,6 +132,9 @@ def test_divergence_is_reported_not_returned(arm, arm_camera, arm_clip, caplog):
     assert res.status is geotrack.TrackStatus.LOST
     assert np.array_equal(res.qpos[2], truth[0])  # held at the prediction, not garbage
     assert "update exploded" in caplog.text
+    # a run of frames with the same issues is logged once, at its first frame
+    frame_lines = [r.getMessage() for r in caplog.records if r.getMessage().startswith("frame ")]
+    assert len(frame_lines) == 1 and frame_lines[0].startswith("frame 1: LOST (diverged")
     res = geotrack.track(frames[:3], arm_camera, arm, truth[0], options=O(min_points_fraction=2.0))
     assert res.diagnostics[1].status is geotrack.FrameStatus.LOST
     assert "few_points" in res.diagnostics[1].issues
