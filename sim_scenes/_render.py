@@ -60,6 +60,37 @@ def look_at(eye, target, *, fovy: float, width: int, height: int, up=(0.0, 0.0, 
     return Camera(K, R, -R @ eye, width, height)
 
 
+def geom_spheres(model, qpos) -> tuple[np.ndarray, np.ndarray]:
+    """Every geom's bounding sphere in every pose of ``qpos`` (T, nq): centres (T * ngeom, 3)
+    and radii (T * ngeom,), the extent :func:`frame_spheres` frames."""
+    data = mujoco.MjData(model)
+    pts, rad = [], []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pts.append(data.geom_xpos.copy())
+        rad.append(model.geom_rbound.copy())
+    return np.concatenate(pts), np.concatenate(rad)
+
+
+def frame_spheres(eye, target, pts, rad, *, width: int, height: int, margin: float) -> Camera:
+    """A camera at ``eye`` that frames the spheres ``pts`` (N, 3) of radii ``rad`` (N,):
+    aimed (three passes, from ``target``) at the centre of their angular bounding box, with
+    the field of view fitted to it and ``margin`` around (1.0: touching the image border)."""
+    for _ in range(3):
+        cam = look_at(eye, target, fovy=40.0, width=width, height=height)  # fovy: unused here
+        xc = cam.to_camera(pts)
+        tx = np.concatenate([(xc[:, 0] - rad) / xc[:, 2], (xc[:, 0] + rad) / xc[:, 2]])
+        ty = np.concatenate([(xc[:, 1] - rad) / xc[:, 2], (xc[:, 1] + rad) / xc[:, 2]])
+        mid = np.array([(tx.min() + tx.max()) / 2, (ty.min() + ty.max()) / 2, 1.0])
+        target = eye + cam.R.T @ mid
+        half_x, half_y = (tx.max() - tx.min()) / 2, (ty.max() - ty.min()) / 2
+    tan_half = margin * max(half_y, half_x * height / width)
+    return look_at(
+        eye, target, fovy=float(np.degrees(2 * np.arctan(tan_half))), width=width, height=height
+    )
+
+
 def check_size(width, height) -> tuple[int, int]:
     """Validate an image size, returning ``(width, height)`` as ints."""
     for name, value in (("width", width), ("height", height)):

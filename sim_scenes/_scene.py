@@ -21,7 +21,6 @@ from geotrack import _gl
 
 _gl.select_backend()  # before mujoco is imported
 
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from geotrack.camera import Camera  # noqa: E402
@@ -102,33 +101,14 @@ def extra_cameras(motion: Motion, n_cameras: int, *, margin: float = 1.08) -> tu
     (``margin`` around it), since the subject's path looks wider from the side."""
     cam0 = motion.camera
     model = _render.compile_xml(motion.body_xml, "body_xml")
-    data = mujoco.MjData(model)
-    qpos = np.asarray(motion.qpos, float)
-    pts, rad = [], []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        pts.append(data.geom_xpos.copy())
-        rad.append(model.geom_rbound.copy())
-    pts, rad = np.concatenate(pts), np.concatenate(rad)
+    pts, rad = _render.geom_spheres(model, np.asarray(motion.qpos, float))
     eye0, axis = cam0.center, cam0.R[2]
     target = eye0 + axis * float(axis @ (pts.mean(axis=0) - eye0))
     w, h = cam0.width, cam0.height
     out = []
     for k in range(1, n_cameras):
         eye = target + _rotation(motion.up, VIEW_AZIMUTHS_DEG[k]) @ (eye0 - target)
-        aim = target
-        for _ in range(3):  # aim at the centre of the angular bounding box
-            cam = _render.look_at(eye, aim, fovy=40.0, width=w, height=h)
-            xc = cam.to_camera(pts)
-            tx = np.concatenate([(xc[:, 0] - rad) / xc[:, 2], (xc[:, 0] + rad) / xc[:, 2]])
-            ty = np.concatenate([(xc[:, 1] - rad) / xc[:, 2], (xc[:, 1] + rad) / xc[:, 2]])
-            mid = np.array([(tx.min() + tx.max()) / 2, (ty.min() + ty.max()) / 2, 1.0])
-            aim = eye + cam.R.T @ mid
-            half_x, half_y = (tx.max() - tx.min()) / 2, (ty.max() - ty.min()) / 2
-        tan_half = margin * max(half_y, half_x * h / w)
-        fovy = float(np.degrees(2 * np.arctan(tan_half)))
-        out.append(_render.look_at(eye, aim, fovy=fovy, width=w, height=h))
+        out.append(_render.frame_spheres(eye, target, pts, rad, width=w, height=h, margin=margin))
     return tuple(out)
 
 

@@ -479,32 +479,13 @@ def _check_smooth(model, qpos) -> None:
 def _fit_camera(p: DoorParams, model, qpos, width: int, height: int) -> Camera:
     """A static camera behind the person's right shoulder (the door's open side), framing
     the whole body over the trajectory."""
-    data = mujoco.MjData(model)
-    pts, rad = [], []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        pts.append(data.geom_xpos.copy())
-        rad.append(model.geom_rbound.copy())
-    pts, rad = np.concatenate(pts), np.concatenate(rad)
+    pts, rad = _render.geom_spheres(model, qpos)
     centre = pts.mean(axis=0)
     # Behind the person's right shoulder, looking at the hand between the body and the door.
     b = stance(p)[1] + np.radians(180.0 + 45.0 + p.cam_azimuth_deg)
     eye = centre + p.cam_distance * np.array([np.cos(b), np.sin(b), 0.0])
     eye[2] = p.cam_height
-    target = centre
-    for _ in range(3):  # aim at the centre of the angular bounding box
-        cam = _render.look_at(eye, target, fovy=40.0, width=width, height=height)
-        xc = cam.to_camera(pts)
-        tx = np.concatenate([(xc[:, 0] - rad) / xc[:, 2], (xc[:, 0] + rad) / xc[:, 2]])
-        ty = np.concatenate([(xc[:, 1] - rad) / xc[:, 2], (xc[:, 1] + rad) / xc[:, 2]])
-        mid = np.array([(tx.min() + tx.max()) / 2, (ty.min() + ty.max()) / 2, 1.0])
-        target = eye + cam.R.T @ mid
-        half_x, half_y = (tx.max() - tx.min()) / 2, (ty.max() - ty.min()) / 2
-    tan_half = 1.08 * max(half_y, half_x * height / width)
-    return _render.look_at(
-        eye, target, fovy=float(np.degrees(2 * np.arctan(tan_half))), width=width, height=height
-    )
+    return _render.frame_spheres(eye, centre, pts, rad, width=width, height=height, margin=1.08)
 
 
 def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> Motion:

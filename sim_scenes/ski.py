@@ -349,20 +349,7 @@ def _fit_camera(p: SkiParams, model, qpos, width: int, height: int) -> Camera:
     b = np.radians(p.cam_azimuth_deg)
     eye = centre + p.cam_distance * (np.cos(b) * fall + np.sin(b) * lateral)
     eye = eye - (normal @ eye) * normal + p.cam_height * np.array([0.0, 0.0, 1.0])
-    target = centre
-    for _ in range(3):  # aim at the centre of the angular bounding box
-        cam = _render.look_at(eye, target, fovy=30.0, width=width, height=height)
-        xc = cam.to_camera(pts)
-        tx = np.concatenate([(xc[:, 0] - rad) / xc[:, 2], (xc[:, 0] + rad) / xc[:, 2]])
-        ty = np.concatenate([(xc[:, 1] - rad) / xc[:, 2], (xc[:, 1] + rad) / xc[:, 2]])
-        mid = np.array([(tx.min() + tx.max()) / 2, (ty.min() + ty.max()) / 2, 1.0])
-        target = eye + cam.R.T @ mid
-        half_x, half_y = (tx.max() - tx.min()) / 2, (ty.max() - ty.min()) / 2
-    margin = 1.06
-    tan_half = margin * max(half_y, half_x * height / width)
-    return _render.look_at(
-        eye, target, fovy=float(np.degrees(2 * np.arctan(tan_half))), width=width, height=height
-    )
+    return _render.frame_spheres(eye, centre, pts, rad, width=width, height=height, margin=1.06)
 
 
 def build(
