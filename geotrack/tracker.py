@@ -389,6 +389,23 @@ class TrackResult:
     status: TrackStatus = field(default=TrackStatus.OK)
 
 
+def log_status(index: int, status: FrameStatus, issues: tuple[str, ...], last: tuple[str, ...]):
+    """Log frame ``index``'s status when its issues differ from ``last`` (the previous
+    frame's): a warning with the issues, or an info line when the track is OK again; a run
+    of frames with the same issues is one line (every frame's status is in its
+    diagnostics). Returns ``issues``, the next call's ``last``."""
+    if issues and issues != last:
+        log.warning(
+            "frame %d: %s (%s); logged again when the status changes",
+            index,
+            status.name,
+            "; ".join(f"{i}: {ISSUES[i][1]}" for i in issues),
+        )
+    elif not issues and last:
+        log.info("frame %d: OK again", index)
+    return issues
+
+
 def frame_status(issues: Iterable[str]) -> FrameStatus:
     """The status a frame's issues imply: the worst of :data:`ISSUES`, OK when none."""
     worst = FrameStatus.OK
@@ -944,7 +961,7 @@ class Tracker:
         for view, st in zip(self.views, stacks, strict=True):
             view.prev_stacks = st
         self._push(q)
-        self._log_status(status, issues)
+        self._logged = log_status(self.index, status, issues, self._logged)
         diag = dataclasses.replace(
             diag,
             status=status,
@@ -953,21 +970,6 @@ class Tracker:
             seconds=time.perf_counter() - start,
         )
         return FrameResult(self.index, q.copy(), diag)
-
-    def _log_status(self, status: FrameStatus, issues: tuple[str, ...]) -> None:
-        """A warning when the frame's issues change (not one per frame of a long run of the
-        same issues), an info line when the track is OK again; every frame's status is in
-        its diagnostics."""
-        if issues and issues != self._logged:
-            log.warning(
-                "frame %d: %s (%s); logged again when the status changes",
-                self.index,
-                status.name,
-                "; ".join(f"{i}: {ISSUES[i][1]}" for i in issues),
-            )
-        elif not issues and self._logged:
-            log.info("frame %d: OK again", self.index)
-        self._logged = issues
 
     def _push(self, q) -> None:
         self._history = [*self._history[-1:], np.array(q)]

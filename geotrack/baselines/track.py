@@ -46,6 +46,7 @@ from geotrack.tracker import (
     constraint_distance,
     drive,
     frame_status,
+    log_status,
 )
 from geotrack.validation import check_camera, check_constraints, check_frame, check_model
 from geotrack.visibility import ModelPoints, ModelRenderer
@@ -232,6 +233,7 @@ class _FitTracker:
         self.index = -1
         self.n_first = 0
         self.gray_prev = None
+        self._logged: tuple[str, ...] = ()  # the issues last logged
 
     def close(self) -> None:
         if self.renderer is not None:
@@ -266,8 +268,7 @@ class _FitTracker:
             fit, n_points, flow_seconds = self._next(gray)
             self.q, issues = _accept(model, q_prev, fit, n_points, self.n_first, self.options)
             status = frame_status(issues)
-            if issues:
-                log.warning("frame %d: %s (%s)", self.index, status.name, ", ".join(issues))
+            self._logged = log_status(self.index, status, issues, self._logged)
             flow_seconds += self._after(gray, fit, issues)
             diag = FlowFrameDiagnostics(
                 fit.iterations,
