@@ -184,7 +184,10 @@ def exited(proc: subprocess.CompletedProcess) -> tuple[str, str]:
 # `figures` makes the writing of the figures wait (after the tables and trajectories were
 # written into the staging folder). The marker file says it is waiting.
 _BLOCKING = r"""
-import pathlib, sys, time
+import pathlib, signal, sys, time
+# a shell starts background jobs with SIGINT ignored, and Python keeps that: restore the
+# default (Ctrl-C raises KeyboardInterrupt), as in a terminal
+signal.signal(signal.SIGINT, signal.default_int_handler)
 marker, where, *argv = sys.argv[1:]
 
 def block(*args, **kwargs):
