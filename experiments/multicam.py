@@ -1,26 +1,32 @@
 """Issue 11, item 3: the ski's MPJPE with 1, 2 and 3 cameras (default tracker with the true
 constraints, full clip, 640x480), and one frame of every view as a PNG.
 
-    python -m experiments.multicam --seeds 0 1 2 --png results/frames/ski_views.png
+    python -m experiments.multicam [--scene ski] [--seeds 100-109] [--cameras 1,2,3]
+        [--out results/multicam/ski.csv] [--png results/frames/ski_views.png]
 
-MPJPE over the bodies a tracked joint moves (as ``experiments.evaluate``), mean over frames.
+MPJPE over the bodies a tracked joint moves (as ``experiments.evaluate``), mean over frames;
+one printed line and one CSV row (``--out``, written when every run is done) per (seed,
+number of cameras).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+import pandas as pd
 from threadpoolctl import threadpool_limits
 
 import geotrack
 import sim_scenes
 from experiments import metrics
+from experiments.cli import Parser, check_out, cli_main, seed_list
 from experiments.evaluate import moving_bodies
-from geotrack.io import pose_trajectory
+from geotrack.io import pose_trajectory, write_csv
 
 
 def run(scene: str, seed: int, n_cameras: int) -> dict:
@@ -50,16 +56,43 @@ def run(scene: str, seed: int, n_cameras: int) -> dict:
     )
 
 
-def main(argv=None) -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--scene", default="ski")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
-    ap.add_argument("--cameras", type=int, nargs="+", default=[1, 2, 3])
-    ap.add_argument("--png", default=None)
-    args = ap.parse_args(argv)
+def _counts(text: str) -> list[int]:
+    counts = seed_list(text)
+    if not counts or min(counts) < 1 or max(counts) > 4:
+        raise argparse.ArgumentTypeError(f"cameras must be between 1 and 4; got {text!r}")
+    return counts
+
+
+def parser() -> Parser:
+    p = Parser(prog="python -m experiments.multicam", description=__doc__.split("\n")[0])
+    p.add_argument("--scene", default="ski")
+    p.add_argument("--seeds", type=seed_list, default=[0], help="e.g. 0-4 or 100,101")
+    p.add_argument("--cameras", type=_counts, default=[1, 2, 3], help="e.g. 1,2,3 (1-4)")
+    p.add_argument("--out", default=None, help="CSV of the results (written at the end)")
+    p.add_argument("--png", default=None, help="one frame of every view of the first seed")
+    return p
+
+
+def run_all(args) -> int:
+    logging.getLogger("geotrack").setLevel(logging.ERROR)  # statuses are in the table
+    for path in (args.out, args.png):
+        if path:
+            check_out(Path(path).parent)
+    rows = []
     for seed in args.seeds:
         for n in args.cameras:
             r = run(args.scene, seed, n)
+            rows.append(
+                dict(
+                    scene=args.scene,
+                    seed=seed,
+                    cameras=n,
+                    mpjpe_mm=r["mpjpe"],
+                    mpjpe_final_mm=r["final"],
+                    status=r["status"],
+                    seconds=r["seconds"],
+                )
+            )
             print(
                 f"{args.scene} seed {seed} cameras {n}: MPJPE {r['mpjpe']:.1f} mm "
                 f"(last frame {r['final']:.1f}), {r['status']}, {r['seconds']:.0f} s",
@@ -71,7 +104,15 @@ def main(argv=None) -> None:
                 row = np.concatenate([v[t] for v in seq.views], axis=1)
                 Path(args.png).parent.mkdir(parents=True, exist_ok=True)
                 cv2.imwrite(args.png, row[..., ::-1])
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        write_csv(args.out, pd.DataFrame(rows), float_format="%.6g")
+    return 0
+
+
+def main(argv=None) -> int:
+    return cli_main("experiments.multicam", parser(), run_all, argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

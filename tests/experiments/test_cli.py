@@ -254,3 +254,11 @@ def test_bench_logs_its_timings_instead_of_printing(sequence, caplog, capsys):
         ["repeat", "2/2", "still"],
     ]
     assert capsys.readouterr() == ("", "")
+
+
+def test_multicam_bad_camera_count_is_one_line(capsys):
+    from experiments import multicam
+
+    assert multicam.main(["--cameras", "1,5"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "cameras must be between 1 and 4" in err
