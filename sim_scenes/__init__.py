@@ -112,19 +112,13 @@ def render(
     n_cameras = _check_int("n_cameras", n_cameras, 1, MAX_CAMERAS)
     if not (np.isfinite(noise_sigma) and noise_sigma >= 0):
         raise GeoTrackError(f"noise_sigma must be >= 0 grey levels; got {noise_sigma!r}")
+    same = dict(  # the settings the noisy and several-camera renders share with their source
+        n_frames=n_frames, width=width, height=height, seed=seed, shading=shading, cache=cache
+    )
     if noise_sigma > 0:
         # The noise is drawn after rendering (sim_scenes._scene), so a noisy sequence is
         # the noiseless render plus the same draw: derived here, not rendered or cached.
-        clean = render(
-            name,
-            n_frames=n_frames,
-            width=width,
-            height=height,
-            seed=seed,
-            shading=shading,
-            cache=cache,
-            n_cameras=n_cameras,
-        )
+        clean = render(name, n_cameras=n_cameras, **same)
         rng = np.random.default_rng([seed, 0x5EED])
         frames = _render.add_noise(clean.frames, float(noise_sigma), rng)
         extra = tuple(  # each further camera its own draw
@@ -160,15 +154,7 @@ def render(
             log.warning("re-rendering: cached sequence %s is unreadable (%s)", path, err)
     if seq is None and n_cameras > 1:
         # the first camera is the one-camera render (from the cache when it is there)
-        single = render(
-            base,
-            n_frames=n_frames,
-            width=width,
-            height=height,
-            seed=seed,
-            shading=shading,
-            cache=cache,
-        )
+        single = render(base, **same)
         motion = module.build(
             n_frames=n_frames, width=width, height=height, fps=d["fps"], seed=seed
         )
