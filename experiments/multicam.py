@@ -26,11 +26,12 @@ import sim_scenes
 from experiments import metrics
 from experiments.cli import Parser, check_out, cli_main, seed_list
 from experiments.evaluate import moving_bodies
-from geotrack.io import pose_trajectory, write_csv
+from geotrack.io import atomic_path, pose_trajectory, write_csv
 
 
-def run(scene: str, seed: int, n_cameras: int) -> dict:
-    seq = sim_scenes.render(scene, seed=seed, n_cameras=n_cameras)
+def run(seq, n_cameras: int) -> dict:
+    """Track ``seq`` (a render with at least ``n_cameras`` cameras) with its first
+    ``n_cameras`` views: camera k is placed the same whatever the number rendered."""
     model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
     start = time.perf_counter()
     with threadpool_limits(1, "blas"):
@@ -40,7 +41,11 @@ def run(scene: str, seed: int, n_cameras: int) -> dict:
             )
         else:
             res = geotrack.track(
-                list(seq.views), list(seq.cameras), model, seq.qpos[0], constraints=seq.constraints
+                list(seq.views[:n_cameras]),
+                list(seq.cameras[:n_cameras]),
+                model,
+                seq.qpos[0],
+                constraints=seq.constraints,
             )
     seconds = time.perf_counter() - start
     mov = moving_bodies(model)
@@ -48,7 +53,6 @@ def run(scene: str, seed: int, n_cameras: int) -> dict:
     true, _, _ = pose_trajectory(model, seq.qpos, [])
     err = metrics.mpjpe_mm(est[:, mov], true[:, mov])
     return dict(
-        seq=seq,
         mpjpe=float(np.mean(err)),
         final=float(err[-1]),
         seconds=seconds,
@@ -80,8 +84,9 @@ def run_all(args) -> int:
             check_out(Path(path).parent)
     rows = []
     for seed in args.seeds:
+        seq = sim_scenes.render(args.scene, seed=seed, n_cameras=max(args.cameras))
         for n in args.cameras:
-            r = run(args.scene, seed, n)
+            r = run(seq, n)
             rows.append(
                 dict(
                     scene=args.scene,
@@ -98,12 +103,12 @@ def run_all(args) -> int:
                 f"(last frame {r['final']:.1f}), {r['status']}, {r['seconds']:.0f} s",
                 flush=True,
             )
-            if args.png and n == max(args.cameras) and seed == args.seeds[0]:
-                seq = r["seq"]
-                t = seq.n_frames // 2
-                row = np.concatenate([v[t] for v in seq.views], axis=1)
-                Path(args.png).parent.mkdir(parents=True, exist_ok=True)
-                cv2.imwrite(args.png, row[..., ::-1])
+        if args.png and seed == args.seeds[0]:  # the middle frame of every view
+            t = seq.n_frames // 2
+            row = np.concatenate([v[t] for v in seq.views], axis=1)
+            Path(args.png).parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(args.png) as tmp:
+                tmp.write_bytes(cv2.imencode(".png", row[..., ::-1])[1].tobytes())
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         write_csv(args.out, pd.DataFrame(rows), float_format="%.6g")
