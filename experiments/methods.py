@@ -82,7 +82,7 @@ class MethodContext:
 
     def scaled_constraints(self, constraints=None) -> tuple:
         cons = self.constraints if constraints is None else constraints
-        return tuple(SiteConstraint(c.site, c.surface, c.weight * self.weight_scale) for c in cons)
+        return tuple(dataclasses.replace(c, weight=c.weight * self.weight_scale) for c in cons)
 
     def options(self, base):
         if not self.options_overrides:

@@ -21,7 +21,6 @@ import geotrack
 from experiments import evaluate as E
 from experiments.executor import Track, run_tasks
 from experiments.methods import MethodContext, MethodOutput, get_methods
-from geotrack.surfaces import SiteConstraint
 
 __all__ = ["MethodResult", "evaluate_sequence", "run_method", "subsample", "reweighted"]
 
@@ -85,7 +84,7 @@ def reweighted(seq, weight: float):
     """``seq`` with every constraint weight set to ``weight`` (weight ablation)."""
     return dataclasses.replace(
         seq,
-        constraints=tuple(SiteConstraint(c.site, c.surface, weight) for c in seq.constraints),
+        constraints=tuple(dataclasses.replace(c, weight=weight) for c in seq.constraints),
     )
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "FixedPoint",
     "SiteConstraint",
     "MAX_WEIGHT",
+    "active_constraints",
     "locus_to_dict",
     "locus_from_dict",
 ]
@@ -334,11 +335,16 @@ class SiteConstraint:
     for the normalisation), so it means the same at any resolution or point count. It
     must lie in (0, :data:`MAX_WEIGHT`]: 0 would switch the constraint off (leave it out
     instead), and far above 1e6 the stacked solve runs out of double precision.
+
+    ``active`` (bool array, one per frame; None = every frame) makes the constraint
+    intermittent: a foot's contact points are fixed only while the foot is in stance. A
+    site may carry several constraints with disjoint schedules (one FixedPoint per step).
     """
 
     site: str
     surface: Locus
     weight: float = 1.0
+    active: np.ndarray | None = None
 
     def __post_init__(self):
         if not isinstance(self.site, str) or not self.site:
@@ -356,13 +362,49 @@ class SiteConstraint:
                 f"SiteConstraint weight must be > 0 and <= {MAX_WEIGHT:g} (relative to the "
                 f"pixel block; 1 is the default, 0.01-1e4 the range studied); got {w!r}"
             )
+        if self.active is not None:
+            object.__setattr__(self, "active", _schedule(self.active, self.site))
+
+    def is_active(self, frame: int) -> bool:
+        """Whether the constraint holds in frame ``frame`` (0-based; always when
+        ``active`` is None). A frame past the end of ``active`` raises GeoTrackError."""
+        if self.active is None:
+            return True
+        if frame >= len(self.active):
+            raise GeoTrackError(
+                f"SiteConstraint on {self.site!r}: its active schedule covers "
+                f"{len(self.active)} frames, but frame {frame} was tracked; give one bool "
+                f"per frame of the clip"
+            )
+        return bool(self.active[frame])
 
     def to_dict(self) -> dict:
-        return {"site": self.site, "surface": locus_to_dict(self.surface), "weight": self.weight}
+        d = {"site": self.site, "surface": locus_to_dict(self.surface), "weight": self.weight}
+        if self.active is not None:
+            d["active"] = self.active.tolist()
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> SiteConstraint:
-        return cls(d["site"], locus_from_dict(d["surface"]), d.get("weight", 1.0))
+        return cls(d["site"], locus_from_dict(d["surface"]), d.get("weight", 1.0), d.get("active"))
+
+
+def _schedule(active, site: str) -> np.ndarray:
+    """``SiteConstraint.active`` as a read-only 1-D bool array."""
+    a = np.asarray(active)
+    if a.ndim != 1 or len(a) == 0 or not (a.dtype == bool or np.isin(a, (0, 1)).all()):
+        raise GeoTrackError(
+            f"SiteConstraint on {site!r}: active must be None (always) or a 1-D array of "
+            f"bools, one per frame; got {np.shape(active)} {a.dtype}"
+        )
+    a = a.astype(bool)
+    a.flags.writeable = False
+    return a
+
+
+def active_constraints(constraints, frame: int) -> tuple:
+    """The constraints of ``constraints`` that hold in frame ``frame``."""
+    return tuple(c for c in constraints if c.is_active(frame))
 
 
 def locus_to_dict(locus) -> dict:

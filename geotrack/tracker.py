@@ -60,7 +60,7 @@ from geotrack.gradients import (
     spatial_gradients,
 )
 from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
-from geotrack.surfaces import SiteConstraint
+from geotrack.surfaces import SiteConstraint, active_constraints
 from geotrack.validation import (
     check_cameras,
     check_constraints,
@@ -873,6 +873,7 @@ class Tracker:
         self.opt = options
         self.q0 = self.body.check_qpos(q0, "q0")
         self.constraints = check_constraints(constraints, self.body)
+        self._now = self.constraints  # those active in the current frame
         self.n_levels = options.pyramid_levels or max(
             auto_pyramid_levels(c.width, c.height) for c in self.cameras
         )
@@ -904,6 +905,7 @@ class Tracker:
         frames = check_view_frames(frame, self.cameras, self.multiview)
         start = time.perf_counter()
         self.index += 1
+        self._now = active_constraints(self.constraints, self.index)
         stacks = [v.image_stacks(f) for v, f in zip(self.views, frames, strict=True)]
         if self.index == 0:
             return self._first(stacks, start)
@@ -929,7 +931,7 @@ class Tracker:
             iterations=fit["iterations"],
             residual=fit["residual"],
             n_points=fit["n_used"],
-            constraint_distance_m=constraint_distance(self.body, q, self.constraints),
+            constraint_distance_m=constraint_distance(self.body, q, self._now),
             status=FrameStatus.OK,
             seconds=0.0,
             issues=tuple(fit["issues"]),
@@ -1004,9 +1006,9 @@ class Tracker:
         self._texture_first = float(np.mean(np.concatenate(grads)))
         self._n_first = sum(view.n_first for view in self.views)
         self._push(q)
-        dist = constraint_distance(self.body, q, self.constraints)
+        dist = constraint_distance(self.body, q, self._now)
         issues = ()
-        if self.constraints and dist > 0.05:
+        if self._now and dist > 0.05:
             issues = ("constraint_far_at_q0",)
             log.warning(
                 "q0: a constrained site is %.0f mm from its locus at the first pose; the "
@@ -1057,7 +1059,7 @@ class Tracker:
                     view.rows(st, level, pts, tval, kin)
                     for view, st, (pts, tval) in zip(views, stacks, chosen, strict=True)
                 ]
-                C, c, w = constraint_rows(body, q, self.constraints)
+                C, c, w = constraint_rows(body, q, self._now)
                 blocks = [(A, r, rho) for A, r, rho, _ in rows]
                 M_pix, g_pix, scale = _combined_normal_equations(blocks)
                 M, g, mu = stack_constraints(M_pix, g_pix, scale, C, c, w, damping=opt.damping)
@@ -1145,7 +1147,7 @@ class Tracker:
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
         pull = np.nan
-        if self.constraints:
+        if self._now:
             pull = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
         return dict(
             sigma_r=[p["sigma_r"] for p in parts],
@@ -1186,8 +1188,8 @@ class Tracker:
         moving = np.flatnonzero(self.body.moving_bodies)
         body = float(np.mean(bound(jacp[moving]))) if len(moving) else float("nan")
         site = float("nan")
-        if self.constraints:
-            _, jac = self.body.site_jacobians(q, [c.site for c in self.constraints])
+        if self._now:
+            _, jac = self.body.site_jacobians(q, [c.site for c in self._now])
             site = float(np.max(bound(jac)))
         return dict(sensitivity=body, site_sensitivity=site)
 
@@ -1202,7 +1204,7 @@ class Tracker:
             dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M_pix + mu * np.eye(len(g))), g)
         except (np.linalg.LinAlgError, ValueError):
             return float("nan")
-        sites = [c.site for c in self.constraints]
+        sites = [c.site for c in self._now]
         p, jac = self.body.site_jacobians(q, sites)
         pulls = []
         for cam in self.cameras:

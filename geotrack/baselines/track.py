@@ -37,7 +37,7 @@ from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
 from geotrack.gradients import sample
-from geotrack.surfaces import SiteConstraint
+from geotrack.surfaces import SiteConstraint, active_constraints
 from geotrack.tracker import (
     FrameDiagnostics,
     FrameResult,
@@ -250,6 +250,7 @@ class _FitTracker:
         frame = check_frame(frame, self.camera)
         start = time.perf_counter()
         self.index += 1
+        self.now = active_constraints(self.constraints, self.index)  # this frame's
         gray = to_gray(frame)
         model = self.model
         if self.index == 0:
@@ -258,7 +259,7 @@ class _FitTracker:
                 0,
                 0.0,
                 self.n_first,
-                constraint_distance(model, self.q, self.constraints),
+                constraint_distance(model, self.q, self.now),
                 FrameStatus.OK,
                 time.perf_counter() - start,
                 flow_seconds=flow_seconds,
@@ -274,7 +275,7 @@ class _FitTracker:
                 fit.iterations,
                 _rms(fit.residuals_px),
                 n_points,
-                constraint_distance(model, self.q, self.constraints),
+                constraint_distance(model, self.q, self.now),
                 status,
                 time.perf_counter() - start,
                 issues=issues,
@@ -313,7 +314,7 @@ class FlowTracker(_FitTracker):
         points, uv = self.view[0], self.view[1]  # model pixels at the pose of frame t − 1
         targets = uv + sample(flow, uv)
         fit = fit_to_targets(
-            self.model, self.camera, self.q, points, targets, self.constraints, self.options.fit
+            self.model, self.camera, self.q, points, targets, self.now, self.options.fit
         )
         return fit, len(points), flow_seconds
 
@@ -352,7 +353,7 @@ class KLTTracker(_FitTracker):
             self.q,
             corners.points,
             corners.uv,
-            self.constraints,
+            self.now,
             self.options.fit,
         )
         return fit, len(corners), flow_seconds
