@@ -12,6 +12,7 @@ import pandas as pd
 
 from experiments import metrics as M
 from experiments.methods import MethodOutput, site_groups, true_locus
+from geotrack.errors import GeoTrackError
 from geotrack.io import joint_spec, pose_trajectory
 from geotrack.surfaces import Curve, FixedPoint
 
@@ -73,6 +74,64 @@ def _normals(loci, points: np.ndarray) -> np.ndarray:
     return np.stack(rows, axis=1)
 
 
+def _schedule(cons, t: int):
+    """A site's constraints as (active (t,), locus) pairs, or None when every one of them
+    holds in every frame."""
+    if all(c.active is None for c in cons):
+        return None
+    return [
+        (np.ones(t, bool) if c.active is None else np.asarray(c.active[:t], bool), c.surface)
+        for c in cons
+    ]
+
+
+def _scheduled_normals(t: int) -> np.ndarray:
+    """Normals (t, 3, 3) of an intermittently constrained site: every direction (its loci
+    are fixed points; only those are scored for intermittent constraints)."""
+    return np.tile(np.eye(3), (t, 1, 1))
+
+
+def _scheduled_site(est, true, schedule) -> dict:
+    """Per-frame metrics of an intermittently constrained site (results/METRICS.md): the
+    error split, the distance to the locus active in each frame, and the sliding while it
+    is held (the estimated site's motion minus the true one, between consecutive frames
+    of one contact, mm/frame); NaN in the frames where no constraint is active."""
+    t = len(est)
+    on = np.zeros(t, bool)
+    violation = np.full(t, np.nan)
+    same = np.zeros(t, bool)  # frame and its predecessor held by the same constraint
+    for active, locus in schedule:
+        if not isinstance(locus, FixedPoint):
+            raise GeoTrackError(
+                f"intermittent constraints are scored for fixed points only; got a "
+                f"{type(locus).__name__}"
+            )
+        on |= active
+        violation[active] = M.constraint_violation_mm(est[active], locus)
+        same[1:] |= active[1:] & active[:-1]
+    comp = M.site_error_components_mm(est, true, _scheduled_normals(t))
+    slide = np.full(t, np.nan)
+    step = np.linalg.norm(np.diff(est, axis=0) - np.diff(true, axis=0), axis=1) * 1e3
+    slide[1:][same[1:]] = step[same[1:]]
+    off = ~on
+    normal, parallel = comp["normal_mm"].copy(), comp["parallel_mm"].copy()
+    normal[off] = parallel[off] = np.nan
+    return {
+        "err_mm": comp["total_mm"],
+        "normal_mm": normal,
+        "parallel_mm": parallel,
+        "violation_mm": violation,
+        "slide_mm_per_frame": slide,
+    }
+
+
+def _site_mean(values: list) -> np.ndarray:
+    """Per-frame mean over sites, leaving out the sites without a value (NaN) there."""
+    v = np.stack(values)
+    n = np.sum(np.isfinite(v), axis=0)
+    return np.where(n > 0, np.nansum(v, axis=0) / np.maximum(n, 1), np.nan)
+
+
 @dataclass(frozen=True)
 class Truth:
     """Ground truth prepared once per sequence."""
@@ -83,6 +142,7 @@ class Truth:
     sites: dict  # site → (T, 3) metres
     site_body: dict  # site → index (into body_names) of the body carrying it
     loci: dict  # site → list of true loci
+    schedules: dict  # site → None (always constrained) or list of (active (T,), locus)
     normals: dict  # site → (T, k, 3)
     joints: list  # joint_spec of the tracked joints
     root: int  # body index of the root (the free joint's body; 0 without one)
@@ -99,6 +159,7 @@ def truth_of(seq, model) -> Truth:
     bodies, rotations, site_pos = pose_trajectory(model, qpos, list(groups))
     sites = {s: site_pos[:, i] for i, s in enumerate(groups)}
     loci = {s: [c.surface for c in cons] for s, cons in groups.items()}
+    schedules = {s: _schedule(cons, len(qpos)) for s, cons in groups.items()}
     joints = joint_spec(model)
     root, moving = _root_index(model), moving_bodies(model)
     return Truth(
@@ -108,7 +169,13 @@ def truth_of(seq, model) -> Truth:
         sites=sites,
         site_body={s: int(model.model.site_bodyid[model.site_ids([s])[0]]) - 1 for s in groups},
         loci=loci,
-        normals={s: _normals(loci[s], sites[s]) for s in groups},
+        schedules=schedules,
+        normals={
+            s: _normals(loci[s], sites[s])
+            if schedules[s] is None
+            else _scheduled_normals(len(qpos))
+            for s in groups
+        },
         joints=joints,
         root=root,
         root_joint=root_joint(joints),
@@ -194,14 +261,17 @@ def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataF
     per_site: dict[str, list] = {}  # "<quantity>_<unit>" → one (T,) array per site
     for i, (site, true_pos) in enumerate(truth.sites.items()):
         est = est_sites[:, i]
-        comp = M.site_error_components_mm(est, true_pos, truth.normals[site])
-        values = {
-            "err_mm": comp["total_mm"],
-            "normal_mm": comp["normal_mm"],
-            "parallel_mm": comp["parallel_mm"],
-            "violation_mm": M.constraint_violation_mm(est, true_locus(truth.loci[site])),
-            "slide_mm_per_frame": M.site_slide_mm_per_frame(est, true_pos, truth.normals[site]),
-        }
+        if truth.schedules[site] is not None:
+            values = _scheduled_site(est, true_pos, truth.schedules[site])
+        else:
+            comp = M.site_error_components_mm(est, true_pos, truth.normals[site])
+            values = {
+                "err_mm": comp["total_mm"],
+                "normal_mm": comp["normal_mm"],
+                "parallel_mm": comp["parallel_mm"],
+                "violation_mm": M.constraint_violation_mm(est, true_locus(truth.loci[site])),
+                "slide_mm_per_frame": M.site_slide_mm_per_frame(est, true_pos, truth.normals[site]),
+            }
         for key, v in values.items():
             cols[f"site_{site}_{key}"] = v
             per_site.setdefault(key, []).append(v)
@@ -213,7 +283,7 @@ def frame_table(method: str, out: MethodOutput, truth: Truth, model) -> pd.DataF
                 site, est, est_rot[:, b], true_pos, truth.rotations[:, b], tracked=True
             )
         )
-    cols.update({f"site_{key}": np.mean(v, axis=0) for key, v in per_site.items()})
+    cols.update({f"site_{key}": _site_mean(v) for key, v in per_site.items()})
     cols.update({f"err_{k}": v for k, v in errs.items()})
     diag = getattr(out, "diagnostics", {}) or {}
     cols.update({f"diag_{k}": v for k, v in diag.items() if len(v) == t})

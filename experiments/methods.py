@@ -68,6 +68,8 @@ class MethodContext:
     options_overrides : dict
         ``dataclasses.replace`` keyword arguments applied to the method's TrackerOptions
         (the component ablation).
+    fps : float
+        The video's frame rate (a user knows it from the video file).
     """
 
     frames: np.ndarray
@@ -79,6 +81,7 @@ class MethodContext:
     callback: Callable[..., None] | None = None
     weight_scale: float = 1.0
     options_overrides: dict = field(default_factory=dict)
+    fps: float = 30.0
 
     def scaled_constraints(self, constraints=None) -> tuple:
         cons = self.constraints if constraints is None else constraints
@@ -268,6 +271,27 @@ def _fixed_at_start(ctx: MethodContext, prior) -> tuple:
 _ESTIMATE_WEIGHT = EstimateOptions().weight
 
 
+def contact_options(ctx: MethodContext, **changes) -> geotrack.ContactOptions | None:
+    """Automatic contacts for the scene's "contact" prior (None without one): its sites,
+    the video's frame rate, and the ground with the prior's upward normal through the
+    lowest of the sites at the given first pose (a foot on the ground in frame 0)."""
+    priors = [p for p in ctx.prior if p.family == "contact"]
+    if not priors:
+        return None
+    if len(priors) > 1:
+        raise GeoTrackError(
+            f"{len(priors)} 'contact' priors; give every contact site in one (one ground)"
+        )
+    (prior,) = priors
+    ground = None
+    if prior.direction is not None:
+        n = np.asarray(prior.direction)
+        heights = ctx.model.site_positions(ctx.q0, prior.sites) @ n
+        ground = geotrack.Plane(n, float(np.min(heights)))
+    weight = prior.weight * ctx.weight_scale
+    return geotrack.ContactOptions(prior.sites, ctx.fps, ground, weight=weight, **changes)
+
+
 def _estimated(ctx: MethodContext) -> MethodOutput:
     """Default tracker + surfaces estimated by geotrack.estimate_surface (section 3).
 
@@ -290,7 +314,8 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     standard deviations. The time per frame is the total over all runs / T.
     """
     fixed = tuple(c for p in ctx.prior if p.family == "point" for c in _fixed_at_start(ctx, p))
-    surfaces = [p for p in ctx.prior if p.family != "point"]
+    contacts = contact_options(ctx)
+    surfaces = [p for p in ctx.prior if p.family not in ("point", "contact")]
     options = ctx.options(geotrack.TrackerOptions())
     rounds: list[dict] = []
     notes: list[str] = []
@@ -342,7 +367,9 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             f"{'+'.join(sites)}: {est.status.name} ({est.method}, {est.criterion}: "
             f"{est.message}{'; std ' + std if std else ''})"
         )
-    if not surfaces:
+    if contacts is not None:
+        notes.append(f"contacts found during the final track: {', '.join(contacts.sites)}")
+    elif not surfaces:
         notes.append("no surface in the prior to estimate: tracked with the known points only")
     # The final track uses the estimated surfaces at the prior's weights (section 3
     # estimates with the lower weight that lets the images disagree with a wrong surface).
@@ -355,6 +382,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
         constraints=fixed + final,
         options=options,
         callback=None if ctx.callback is None else (lambda i: ctx.callback(i, final_run)),
+        contacts=contacts,
     )
     out = dataclasses.replace(_from_track(result, rounds), note="; ".join(notes))
     total = time.perf_counter() - t0

@@ -98,6 +98,7 @@ def _context_args(seq, model, weight_scale: float, overrides: dict) -> dict:
         prior=tuple(seq.prior),
         weight_scale=weight_scale,
         options_overrides=dict(overrides),
+        fps=float(seq.fps),
     )
 
 

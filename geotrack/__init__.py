@@ -13,6 +13,7 @@ _gl.select_backend()  # before anything imports mujoco
 
 from geotrack.body_model import BodyModel  # noqa: E402
 from geotrack.camera import Camera  # noqa: E402
+from geotrack.contacts import ContactOptions  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.estimate import (  # noqa: E402
     EstimateOptions,
@@ -65,6 +66,7 @@ __all__ = [
     "Curve",
     "FixedPoint",
     "SiteConstraint",
+    "ContactOptions",
     "locus_to_dict",
     "locus_from_dict",
     "SurfacePrior",

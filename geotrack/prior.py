@@ -10,7 +10,9 @@ measured from the ground truth: the true surfaces stay in ``SiteConstraint``.
 
 Family ``"point"`` says the sites stay where they are in the first frame (a planted foot):
 the first pose is given to every tracker, so the fixed points follow from it and nothing
-is estimated.
+is estimated. Family ``"contact"`` says the sites touch a flat ground now and then (a
+walker's heels and toes), ``direction`` its upward normal: when, and where, is found
+during tracking (``geotrack.ContactOptions``), the ground's height from the first pose.
 """
 
 from __future__ import annotations
@@ -24,10 +26,10 @@ from geotrack.surfaces import _unit
 
 __all__ = ["PRIOR_FAMILIES", "SurfacePrior"]
 
-#: The families of :func:`geotrack.estimate_surface` plus "point" (fixed at frame 0).
 #: The surface families section 3 can estimate (``geotrack.estimate_surface``).
 FAMILIES = ("plane", "sphere", "cylinder", "circle")
-PRIOR_FAMILIES = (*FAMILIES, "point")
+#: Those, "point" (fixed at frame 0) and "contact" (on the ground now and then).
+PRIOR_FAMILIES = (*FAMILIES, "point", "contact")
 
 
 @dataclass(frozen=True)
@@ -38,13 +40,15 @@ class SurfacePrior:
     ----------
     sites : tuple of str
         MJCF site names of the body model that lie on the surface in every frame.
-    family : {"plane", "sphere", "cylinder", "circle", "point"}
+    family : {"plane", "sphere", "cylinder", "circle", "point", "contact"}
         The surface's shape, as ``family`` of :func:`geotrack.estimate_surface`; "point":
-        each site stays at its frame-0 position.
+        each site stays at its frame-0 position; "contact": the sites rest on a flat
+        ground now and then (found during tracking).
     direction : tuple of 3 floats or None
         A known unit direction, world frame (normalised here), passed to
         ``estimate_surface(direction=...)``: the normal of a "plane", the normal of a
-        "circle"'s plane (its cylinder axis), an axis hint for a "cylinder". None when the
+        "circle"'s plane (its cylinder axis), an axis hint for a "cylinder", the ground's
+        upward normal for "contact" (None: contacts from speed alone). None when the
         user does not know it; never for "sphere" or "point".
     weight : float
         Weight ``w_i`` (eq. 9) the user gives the constraint once the surface is known,

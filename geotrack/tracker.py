@@ -48,6 +48,7 @@ import scipy.linalg
 
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
+from geotrack.contacts import ContactDetector, ContactOptions
 from geotrack.errors import GeoTrackError
 from geotrack.fusion import bounded_solve, normal_equations, stack_constraints
 from geotrack.gradients import (
@@ -345,6 +346,8 @@ class FrameDiagnostics:
         origins (a bound for coherent residuals, see ``Tracker._sensitivity``), metres,
         mean over the bodies that move
     site_sensitivity_m : float, the same for the constrained sites (largest), metres
+    contacts : tuple of str, sites held as contacts in this frame (automatic contacts,
+        ``Tracker(contacts=...)``; empty without)
     """
 
     iterations: int
@@ -365,6 +368,7 @@ class FrameDiagnostics:
     rekeyed: tuple = ()
     sensitivity_m: float = float("nan")
     site_sensitivity_m: float = float("nan")
+    contacts: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -842,6 +846,9 @@ class Tracker:
     q0 : ndarray of shape (nq,), the pose in the first frame
     constraints : sequence of SiteConstraint, sites of ``model`` on world loci
     options : TrackerOptions, default ``TrackerOptions()``
+    contacts : ContactOptions, optional
+        Contacts found automatically (``geotrack.contacts``): its sites become fixed
+        points while the tracking says they rest on the ground.
 
     The first :meth:`step` takes the first frame (its pose is ``q0``); every later call
     tracks the next frame. Memory does not grow with the number of frames. Close the
@@ -861,6 +868,7 @@ class Tracker:
         q0,
         constraints: Sequence[SiteConstraint] = (),
         options: TrackerOptions | None = None,
+        contacts: ContactOptions | None = None,
     ):
         self.cameras = check_cameras(camera)
         self.camera = self.cameras[0]
@@ -874,6 +882,13 @@ class Tracker:
         self.q0 = self.body.check_qpos(q0, "q0")
         self.constraints = check_constraints(constraints, self.body)
         self._now = self.constraints  # those active in the current frame
+        if contacts is not None and not isinstance(contacts, ContactOptions):
+            raise GeoTrackError(
+                f"contacts must be geotrack.ContactOptions or None; got {type(contacts).__name__}"
+            )
+        self.contacts = None if contacts is None else ContactDetector(contacts)
+        if contacts is not None:
+            self.body.site_ids(contacts.sites)
         self.n_levels = options.pyramid_levels or max(
             auto_pyramid_levels(c.width, c.height) for c in self.cameras
         )
@@ -905,7 +920,7 @@ class Tracker:
         frames = check_view_frames(frame, self.cameras, self.multiview)
         start = time.perf_counter()
         self.index += 1
-        self._now = active_constraints(self.constraints, self.index)
+        self._set_constraints()
         stacks = [v.image_stacks(f) for v, f in zip(self.views, frames, strict=True)]
         if self.index == 0:
             return self._first(stacks, start)
@@ -926,6 +941,8 @@ class Tracker:
             vis.append(v)
             used.append(view.finish(tpl.subset(v)) if not v.all() else tpl)
         fit = self._align(stacks, used, q_pred)
+        if self.contacts is not None:
+            fit = self._contacts(fit, stacks, used, q_pred)
         q = fit["q"]
         diag = FrameDiagnostics(
             iterations=fit["iterations"],
@@ -945,6 +962,7 @@ class Tracker:
             active_limits=fit["active_limits"],
             sensitivity_m=fit["sensitivity"],
             site_sensitivity_m=fit["site_sensitivity"],
+            contacts=self.contacts.in_contact if self.contacts is not None else (),
         )
         issues = frame_issues(diag, opt)
         status = frame_status(issues)
@@ -972,6 +990,34 @@ class Tracker:
             seconds=time.perf_counter() - start,
         )
         return FrameResult(self.index, q.copy(), diag)
+
+    def _set_constraints(self) -> None:
+        """This frame's constraints: the scheduled ones active now, and the contacts."""
+        self._now = active_constraints(self.constraints, self.index)
+        if self.contacts is not None:
+            self._now += self.contacts.constraints()
+
+    def _contacts(self, fit: dict, stacks, tpls, q_pred) -> dict:
+        """Lift-offs (the image pulls a contact away: solve again without it), then
+        touch-downs at the final pose (solve again with them)."""
+        if fit["issues"]:  # a failed solve says nothing about the contacts
+            return fit
+        gains = [(list(v.gain), list(v.offset)) for v in self.views]
+
+        def again():
+            for view, (g, o) in zip(self.views, gains, strict=True):
+                view.gain, view.offset = list(g), list(o)
+            self._set_constraints()
+            return self._align(stacks, tpls, q_pred)
+
+        if self.contacts.release(self.index, fit["site_pull_px"]):
+            fit = again()
+            if fit["issues"]:
+                return fit
+        sites = self.contacts.sites
+        if self.contacts.update(self.index, self.body.site_positions(fit["q"], sites)):
+            fit = again()
+        return fit
 
     def _push(self, q) -> None:
         self._history = [*self._history[-1:], np.array(q)]
@@ -1006,6 +1052,9 @@ class Tracker:
         self._texture_first = float(np.mean(np.concatenate(grads)))
         self._n_first = sum(view.n_first for view in self.views)
         self._push(q)
+        if self.contacts is not None:
+            self.contacts.update(0, self.body.site_positions(q, self.contacts.sites))
+            self._set_constraints()
         dist = constraint_distance(self.body, q, self._now)
         issues = ()
         if self._now and dist > 0.05:
@@ -1028,6 +1077,7 @@ class Tracker:
             inlier_fraction=1.0,
             visible_fraction=1.0,
             texture=1.0,
+            contacts=self.contacts.in_contact if self.contacts is not None else (),
         )
         return FrameResult(0, q.copy(), diag)
 
@@ -1115,6 +1165,7 @@ class Tracker:
             inliers=float("nan"),
             texture=float("nan"),
             pull_px=float("nan"),
+            site_pull_px={},
             active_limits=(),
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
@@ -1146,9 +1197,10 @@ class Tracker:
             ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
-        pull = np.nan
+        pulls = {}
         if self._now:
-            pull = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
+            pulls = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
+        pull = max(pulls.values()) if pulls else float("nan")
         return dict(
             sigma_r=[p["sigma_r"] for p in parts],
             residual=residual,
@@ -1160,6 +1212,7 @@ class Tracker:
             ncc_min_body=ncc_min_body,
             mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,
+            site_pull_px=pulls,
         )
 
     def _sensitivity(self, q, M, A, rho, jacp, sigma_r) -> dict:
@@ -1193,26 +1246,27 @@ class Tracker:
             site = float(np.max(bound(jac)))
         return dict(sensitivity=body, site_sensitivity=site)
 
-    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
-        """Pixels a constrained site would move if the image alone took one more
-        Gauss–Newton step from the final pose (the rows of the last linearisation); the
-        largest in any view."""
+    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> dict:
+        """Pixels each constrained site would move if the image alone took one more
+        Gauss–Newton step from the final pose (the rows of the last linearisation), the
+        largest in any view: site -> px (NaN when the step cannot be taken)."""
+        sites = list(dict.fromkeys(c.site for c in self._now))
+        nan = dict.fromkeys(sites, float("nan"))
         if M_pix is None or any(len(A) != len(r) for A, r in zip(A_last, weighted_r, strict=True)):
-            return float("nan")
+            return nan
         g = sum(A.T @ r for A, r in zip(A_last, weighted_r, strict=True))
         try:
             dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M_pix + mu * np.eye(len(g))), g)
         except (np.linalg.LinAlgError, ValueError):
-            return float("nan")
-        sites = [c.site for c in self._now]
+            return nan
         p, jac = self.body.site_jacobians(q, sites)
-        pulls = []
+        pulls = np.zeros(len(sites))
         for cam in self.cameras:
             pc = cam.to_camera(p)
             moved = cam.to_camera(p + jac @ dq)
             du = cam.project_camera(moved) - cam.project_camera(pc)
-            pulls.append(np.max(np.linalg.norm(du, axis=1)))
-        return float(np.max(pulls))
+            pulls = np.maximum(pulls, np.linalg.norm(du, axis=1))
+        return dict(zip(sites, pulls.tolist(), strict=True))
 
 
 def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
@@ -1261,6 +1315,7 @@ def track(
     constraints: Sequence[SiteConstraint] = (),
     options: TrackerOptions | None = None,
     callback: Callable[[int], None] | None = None,
+    contacts: ContactOptions | None = None,
 ) -> TrackResult:
     """Track an articulated body through a video with geometric constraints (eq. 9).
 
@@ -1276,13 +1331,14 @@ def track(
     constraints : sequence of SiteConstraint, sites of ``model`` on world loci
     options : TrackerOptions, default ``TrackerOptions()``
     callback : callable, called with each frame index after that frame is done
+    contacts : ContactOptions, optional, contacts found automatically (``geotrack.contacts``)
 
     Returns
     -------
     TrackResult
     """
     check_cameras(camera)
-    return drive(Tracker(camera, model, q0, constraints, options), frames, callback)
+    return drive(Tracker(camera, model, q0, constraints, options, contacts), frames, callback)
 
 
 def drive(tracker, frames, callback: Callable[[int], None] | None = None) -> TrackResult:

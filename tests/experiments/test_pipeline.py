@@ -127,7 +127,9 @@ def test_methods_see_only_frames_camera_model_first_pose_and_constraints(sequenc
         "callback",
         "weight_scale",
         "options_overrides",
+        "fps",
     }
+    assert ctx.fps == sequence.fps  # a video's frame rate, as a user's file has it
     np.testing.assert_array_equal(ctx.q0, sequence.qpos[0])
     assert ctx.frames.shape == sequence.frames.shape
     assert ctx.constraints == sequence.constraints

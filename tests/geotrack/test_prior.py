@@ -8,8 +8,8 @@ from geotrack import PRIOR_FAMILIES, GeoTrackError, SurfacePrior
 from geotrack.estimate import FAMILIES
 
 
-def test_families_are_the_estimators_plus_point():
-    assert PRIOR_FAMILIES == (*FAMILIES, "point")
+def test_families_are_the_estimators_plus_point_and_contact():
+    assert PRIOR_FAMILIES == (*FAMILIES, "point", "contact")
 
 
 @pytest.mark.parametrize(
@@ -18,6 +18,7 @@ def test_families_are_the_estimators_plus_point():
         SurfacePrior(("ski_l_tip", "ski_r_tip"), "plane"),
         SurfacePrior("grip_r", "circle", direction=(0.0, 0.0, 2.0), weight=0.5),
         SurfacePrior(("heel_l", "toe_l"), "point"),
+        SurfacePrior(("heel_l", "toe_l"), "contact", direction=(0.0, 0.0, 1.0)),
     ],
 )
 def test_json_round_trip(prior):

@@ -20,7 +20,16 @@ def _palm_error_mm(arm, qpos, truth):
 
 def test_track_sees_no_ground_truth():
     params = list(inspect.signature(geotrack.track).parameters)
-    assert params == ["frames", "camera", "model", "q0", "constraints", "options", "callback"]
+    assert params == [
+        "frames",
+        "camera",
+        "model",
+        "q0",
+        "constraints",
+        "options",
+        "callback",
+        "contacts",  # which sites may touch the ground, and the rule: no ground truth
+    ]
 
 
 @pytest.mark.parametrize("options", [O.paper(), O()], ids=["paper", "default"])

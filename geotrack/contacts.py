@@ -1,0 +1,167 @@
+"""Contacts that start and stop, found from the tracking alone (a planted foot).
+
+A contact site (a heel, a toe) is a fixed point of eq. (8) while it rests on the ground
+and free otherwise. Nobody tells the tracker when: :class:`ContactDetector` decides it
+frame by frame from what the tracker has just estimated, with hysteresis, one site at a
+time:
+
+- **touch-down**: a free, armed site whose tracked speed is at most ``on_speed_m_s`` and
+  (with a known ``ground`` plane) whose height above the ground is at most
+  ``on_height_m`` is in contact from this frame on. It is fixed where the contact began:
+  its tracked position, dropped onto the ground plane when there is one.
+- **lift-off**: a site in contact is released when the image pulls it away from its
+  fixed point: ``image_pull_px`` for that site (how far one more Gauss–Newton step of the
+  image rows alone would move it, pixels; :class:`geotrack.FrameDiagnostics`) exceeds
+  ``off_pull_px``. The tracker then solves the frame again without it, so the foot
+  leaves the ground in the frame where the image shows it leaving.
+- **re-arming**: a released site may touch down again only after it has been seen away
+  from the ground (higher than ``arm_height_m``, or faster than ``arm_speed_m_s``), so
+  a foot that just lifted is not planted again at once.
+
+Speeds are in metres per second, from consecutive tracked frames and ``fps``.
+Every decision is in each frame's diagnostics (``contacts``, the sites in contact) and
+the log (one line per change).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from geotrack.errors import GeoTrackError
+from geotrack.surfaces import FixedPoint, Plane, SiteConstraint
+
+__all__ = ["ContactOptions", "ContactDetector"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """Which sites may touch the ground, and the rule that decides when they do.
+
+    Attributes
+    ----------
+    sites : tuple of str
+        MJCF sites of the body model that make contacts (e.g. heels and toes).
+    fps : float
+        Frame rate of the video, frames per second (speeds are in m/s).
+    ground : Plane or None
+        The ground, world frame, its normal pointing up (away from the ground), when
+        known; None: touch-down is decided from speed alone.
+    on_speed_m_s, on_height_m : float
+        Touch-down when the site is at most this fast and at most this high.
+    off_pull_px : float
+        Lift-off when the image would pull the site more than this many pixels.
+    arm_speed_m_s, arm_height_m : float
+        A released site may touch down again once seen faster / higher than this.
+    weight : float
+        Weight ``w_i`` (eq. 9) of each contact's fixed point.
+    """
+
+    sites: tuple
+    fps: float
+    ground: Plane | None = None
+    on_speed_m_s: float = 0.15
+    on_height_m: float = 0.02
+    off_pull_px: float = 1.0
+    arm_speed_m_s: float = 0.3
+    arm_height_m: float = 0.03
+    weight: float = 1.0
+
+    def __post_init__(self):
+        sites = (self.sites,) if isinstance(self.sites, str) else tuple(self.sites)
+        if not sites or not all(isinstance(s, str) and s for s in sites):
+            raise GeoTrackError(
+                f"ContactOptions sites must be a non-empty sequence of site names; "
+                f"got {self.sites!r}"
+            )
+        if len(set(sites)) != len(sites):
+            raise GeoTrackError(f"ContactOptions sites must be distinct; got {list(sites)}")
+        object.__setattr__(self, "sites", sites)
+        if self.ground is not None and not isinstance(self.ground, Plane):
+            raise GeoTrackError(
+                f"ContactOptions ground must be a geotrack.Plane or None; "
+                f"got {type(self.ground).__name__}"
+            )
+        for name in ("fps", "on_speed_m_s", "on_height_m", "off_pull_px"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise GeoTrackError(f"ContactOptions.{name} must be a number > 0; got {v!r}")
+        for name in ("arm_speed_m_s", "arm_height_m"):
+            v = getattr(self, name)
+            low = self.on_speed_m_s if name == "arm_speed_m_s" else self.on_height_m
+            if isinstance(v, bool) or not (isinstance(v, int | float) and v >= low):
+                raise GeoTrackError(
+                    f"ContactOptions.{name} must be a number >= the touch-down threshold "
+                    f"({low:g}) for the hysteresis to work; got {v!r}"
+                )
+        # the weight is checked as any constraint's
+        SiteConstraint(sites[0], FixedPoint(np.zeros(3)), self.weight)
+
+
+class ContactDetector:
+    """The per-site state machine of the module docstring (used by ``geotrack.Tracker``).
+
+    ``constraints()`` are the fixed points of the sites in contact now; after each frame's
+    solve the tracker calls ``release(pulls)`` (sites to drop before solving again) and
+    ``update(index, positions)``."""
+
+    def __init__(self, options: ContactOptions):
+        self.opt = options
+        self.sites = options.sites
+        self.points: dict[str, np.ndarray] = {}  # site -> fixed point, while in contact
+        self.armed = dict.fromkeys(self.sites, True)
+        self._last: np.ndarray | None = None  # site positions (k, 3) in the previous frame
+
+    @property
+    def in_contact(self) -> tuple[str, ...]:
+        return tuple(s for s in self.sites if s in self.points)
+
+    def constraints(self) -> tuple[SiteConstraint, ...]:
+        w = self.opt.weight
+        return tuple(SiteConstraint(s, FixedPoint(self.points[s]), w) for s in self.in_contact)
+
+    def release(self, index: int, pulls_px: dict) -> tuple[str, ...]:
+        """Drop every contact the image pulls away by more than ``off_pull_px``; returns
+        the sites dropped (the frame is then solved again without them)."""
+        gone = tuple(s for s in self.in_contact if not pulls_px.get(s, 0.0) <= self.opt.off_pull_px)
+        for s in gone:
+            del self.points[s]
+            self.armed[s] = False
+            log.info("frame %d: %s lifts off (image pull %.2f px)", index, s, pulls_px.get(s))
+        return gone
+
+    def update(self, index: int, positions: np.ndarray) -> tuple[str, ...]:
+        """Positions (k, 3) of :attr:`sites` at this frame's final pose: touch-downs and
+        re-arming. Returns the sites that touched down (fixed from this frame on)."""
+        o = self.opt
+        positions = np.asarray(positions, dtype=float)
+        if self._last is None:
+            # No speed in the first frame: with a ground plane a site on it at the given
+            # first pose is in contact; without one nothing is decided yet.
+            speed = np.full(len(self.sites), 0.0 if o.ground is not None else np.inf)
+        else:
+            speed = np.linalg.norm(positions - self._last, axis=1) * o.fps
+        height = np.zeros(len(positions))
+        if o.ground is not None:
+            height = o.ground.signed_distance(positions)
+        down = []
+        for k, s in enumerate(self.sites):
+            if s in self.points:
+                continue
+            if not self.armed[s]:
+                if height[k] > o.arm_height_m or speed[k] > o.arm_speed_m_s:
+                    self.armed[s] = True
+                continue
+            if speed[k] <= o.on_speed_m_s and height[k] <= o.on_height_m:
+                p = positions[k]
+                if o.ground is not None:
+                    p = p - height[k] * o.ground.normal  # onto the ground
+                self.points[s] = p
+                down.append(s)
+                log.info("frame %d: %s touches down (%.0f mm high)", index, s, 1e3 * height[k])
+        self._last = positions
+        return tuple(down)

@@ -1,0 +1,136 @@
+"""Automatic contacts (geotrack.contacts): the per-site rule, on synthetic tracks."""
+
+import numpy as np
+import pytest
+
+import geotrack
+from geotrack.contacts import ContactDetector
+
+FPS = 30.0
+GROUND = geotrack.Plane((0.0, 0.0, 1.0), 0.0)
+
+
+def _heights():
+    """A heel: on the ground (frames 0-9), lifted to 8 cm and back (10-19), down again."""
+    z = np.zeros(30)
+    z[10:20] = 0.08 * np.sin(np.linspace(0, np.pi, 12)[1:-1])
+    return z
+
+
+def _run(detector, z, x=None, pulls=None):
+    """Feed positions (and image pulls) frame by frame; the sites in contact per frame."""
+    x = np.zeros_like(z) if x is None else x
+    pulls = np.zeros_like(z) if pulls is None else pulls
+    out = []
+    for t in range(len(z)):
+        if t:
+            detector.release(t, {"heel": pulls[t]})
+        detector.update(t, np.array([[x[t], 0.0, z[t]]]))
+        out.append("heel" in detector.in_contact)
+    return np.array(out)
+
+
+def test_touch_down_lift_off_and_touch_down_again():
+    z = _heights()
+    x = np.where(np.arange(30) >= 10, 0.3, 0.0)  # the foot lands 30 cm further on
+    x[10:20] = np.linspace(0.0, 0.3, 10)
+    pulls = np.where(z > 0, 5.0, 0.1)  # the image shows the foot leaving
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND))
+    on = _run(d, z, x, pulls)
+    assert on[:10].all() and not on[10:20].any()
+    # back on the ground at frame 20, and still at 21: planted there
+    assert on[21:].all()
+    np.testing.assert_allclose(d.points["heel"], [0.3, 0.0, 0.0], atol=1e-12)
+
+
+def test_contact_is_fixed_on_the_ground_where_it_began():
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND))
+    d.update(0, np.array([[0.1, 0.2, 0.015]]))  # 15 mm high: within on_height_m
+    np.testing.assert_allclose(d.points["heel"], [0.1, 0.2, 0.0])
+    (c,) = d.constraints()
+    assert c.site == "heel" and isinstance(c.surface, geotrack.FixedPoint)
+
+
+def test_a_site_just_released_is_not_planted_again_until_it_has_left():
+    opt = geotrack.ContactOptions(("heel",), FPS, GROUND)
+    d = ContactDetector(opt)
+    d.update(0, np.zeros((1, 3)))
+    assert d.release(1, {"heel": 2 * opt.off_pull_px}) == ("heel",)
+    d.update(1, np.array([[0.0, 0.0, 0.005]]))  # still low and slow: stays free
+    assert d.in_contact == ()
+    d.update(2, np.array([[0.0, 0.0, 0.05]]))  # seen away: armed again
+    d.update(3, np.array([[0.0, 0.0, 0.0501]]))  # high: not down
+    assert d.in_contact == ()
+    d.update(4, np.array([[0.0, 0.0, 0.01]]))  # 40 mm in a frame: too fast
+    assert d.in_contact == ()
+    d.update(5, np.array([[0.0, 0.0, 0.009]]))
+    assert d.in_contact == ("heel",)
+
+
+def test_without_ground_contact_needs_a_speed_and_not_the_first_frame():
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS))
+    d.update(0, np.array([[0.0, 0.0, 1.0]]))
+    assert d.in_contact == ()  # no speed yet, no ground to say it rests
+    d.update(1, np.array([[0.001, 0.0, 1.0]]))  # 3 cm/s
+    assert d.in_contact == ("heel",)
+
+
+def test_a_small_image_pull_keeps_the_contact():
+    z = np.zeros(10)
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND, off_pull_px=1.0))
+    assert _run(d, z, pulls=np.full(10, 0.9)).all()
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(sites=()), "non-empty"),
+        (dict(sites=("a", "a")), "distinct"),
+        (dict(fps=0.0), "fps must be a number > 0"),
+        (dict(ground="floor"), "Plane or None"),
+        (dict(on_height_m=0.05), "arm_height_m must be a number >= the touch-down"),
+        (dict(weight=0.0), "weight"),
+    ],
+)
+def test_bad_options_say_what_is_wrong(kwargs, match):
+    base = dict(sites=("heel",), fps=FPS, ground=GROUND)
+    with pytest.raises(geotrack.GeoTrackError, match=match):
+        geotrack.ContactOptions(**{**base, **kwargs})
+
+
+def test_intermittent_constraint_schedule_is_checked_and_kept():
+    c = geotrack.SiteConstraint("heel", geotrack.FixedPoint((0, 0, 0)), active=[1, 0, 1])
+    assert c.active.dtype == bool and not c.active.flags.writeable
+    assert [c.is_active(t) for t in range(3)] == [True, False, True]
+    with pytest.raises(geotrack.GeoTrackError, match="covers 3 frames"):
+        c.is_active(3)
+    back = geotrack.SiteConstraint.from_dict(c.to_dict())
+    np.testing.assert_array_equal(back.active, c.active)
+    with pytest.raises(geotrack.GeoTrackError, match="1-D array of bools"):
+        geotrack.SiteConstraint("heel", geotrack.FixedPoint((0, 0, 0)), active=[[True]])
+
+
+@pytest.mark.parametrize("which", ["tracker", "flow"])
+def test_trackers_apply_a_constraint_only_in_its_active_frames(which, arm, arm_camera, arm_clip):
+    """The arm's palm leaves a horizontal plane by up to ~0.2 m: held to it in the frames
+    of its schedule (the first half), free (the image's) after."""
+    from geotrack.baselines import track_flow
+
+    frames, qpos = arm_clip
+    t = len(frames)
+    plane = geotrack.Plane([0.0, 0.0, 1.0], arm.site_positions(qpos[0], ["palm"])[0][2])
+    active = np.arange(t) < t // 2
+    track = geotrack.track if which == "tracker" else track_flow
+    free = track(frames, arm_camera, arm, qpos[0])
+    cons = (geotrack.SiteConstraint("palm", plane, 1.0, active=active),)
+    held = track(frames, arm_camera, arm, qpos[0], constraints=cons)
+    dist = np.array([d.constraint_distance_m for d in held.diagnostics])
+    assert np.isnan(dist[~active]).all()  # no constraint in those frames
+    free_dist = np.array([plane.distance(arm.site_positions(q, ["palm"]))[0] for q in free.qpos])
+    assert free_dist[active].max() > 0.05  # the image alone leaves the plane
+    assert dist[active].max() < 0.1 * free_dist[active].max()
+    # released, the palm leaves the plane with the image: the tracker back to where the
+    # image puts it (its reference), the flow by the image motion from where it was held
+    # (measured: 0.17 m and 0.037 m, the free tracks 0.18 m)
+    held_dist = np.array([plane.distance(arm.site_positions(q, ["palm"]))[0] for q in held.qpos])
+    assert held_dist[-1] > (0.5 * free_dist[-1] if which == "tracker" else 0.02)
