@@ -1,0 +1,242 @@
+"""Issue 11, item 2: contacts that start and stop (the ``walk`` scene), found automatically.
+
+    python -m experiments.contacts [--scene walk] [--seeds 0-4] [--frames N]
+        [--out results/contacts/walk.csv] [--png results/contacts/walk_timeline.png]
+
+Four trackers per seed, all the default tracker (TrackerOptions()):
+
+- ``gradient``: no constraint;
+- ``always-on``: every contact site of the scene's "contact" prior on the ground plane in
+  every frame (what one would do without knowing when a foot is planted);
+- ``schedule``: the true intermittent fixed points (``seq.constraints`` with their
+  ``active`` schedules) — the best a contact detector could give;
+- ``automatic``: the contacts found during tracking from the prior alone
+  (``geotrack.ContactOptions``; the ``estimated`` method of ``experiments.methods``).
+
+Per run: MPJPE (mm, mean over frames; bodies a tracked joint moves), foot skating (the
+estimated motion of a site during a true stance, mm/frame, mean), and for ``automatic`` the
+contact detection against the true stance phases: precision and recall over (site, frame)
+pairs, and the touch-down and lift-off latencies in frames (detected minus true; positive
+= late), the median over every phase of every site. One printed line and one CSV row
+(``--out``, written when every run is done) per (seed, tracker); ``--png`` draws the true
+and detected contacts of the first seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import geotrack
+import sim_scenes
+from experiments import evaluate as E
+from experiments.cli import Parser, check_out, cli_main, positive_int, seed_list
+from experiments.methods import MethodContext, contact_options
+from experiments.runner import run_method
+from geotrack.io import atomic_path, write_csv
+
+__all__ = ["true_contacts", "detected_contacts", "detection", "always_on", "run_seed", "main"]
+
+TRACKERS = ("gradient", "always-on", "schedule", "automatic")
+
+
+def true_contacts(seq, sites) -> dict[str, np.ndarray]:
+    """Site -> (T,) bool: in the frames where one of its constraints is active."""
+    t = len(seq.qpos)
+    out = {s: np.zeros(t, bool) for s in sites}
+    for c in seq.constraints:
+        if c.site in out:
+            out[c.site] |= np.ones(t, bool) if c.active is None else c.active[:t]
+    return out
+
+
+def detected_contacts(diagnostics: dict, sites) -> dict[str, np.ndarray]:
+    """Site -> (T,) bool from a track's ``contacts`` diagnostics column ("a|b" per frame)."""
+    column = diagnostics.get("contacts")
+    if column is None:
+        raise geotrack.GeoTrackError("the track has no contacts column: not an automatic run")
+    held = [set(str(v).split("|")) if v else set() for v in column]
+    return {s: np.array([s in h for h in held]) for s in sites}
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Maximal runs of True as (first, last) frame, inclusive."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1, strict=True))
+
+
+def detection(truth: dict, found: dict) -> dict:
+    """Precision, recall (over (site, frame) pairs) and latencies (frames) of ``found``
+    against ``truth`` (site -> (T,) bool each). Each true stance is matched to the detected
+    run overlapping it most; its touch-down latency is that run's first frame minus the
+    stance's (not for a stance already under way in frame 0), its lift-off latency the
+    run's last frame minus the stance's (not for one lasting to the clip's end). A stance
+    no detected run overlaps is missed."""
+    tp = fp = fn = 0
+    on, off, missed, phases = [], [], 0, 0
+    for s, true in truth.items():
+        det = found[s]
+        tp += int(np.sum(true & det))
+        fp += int(np.sum(~true & det))
+        fn += int(np.sum(true & ~det))
+        runs = _runs(det)
+        for a, b in _runs(true):
+            phases += 1
+            overlaps = [(min(b, d) - max(a, c) + 1, c, d) for c, d in runs]
+            overlaps = [o for o in overlaps if o[0] > 0]
+            if not overlaps:
+                missed += 1
+                continue
+            _, c, d = max(overlaps)
+            if a > 0:
+                on.append(c - a)
+            if b < len(true) - 1:
+                off.append(d - b)
+    return {
+        "precision": tp / (tp + fp) if tp + fp else float("nan"),
+        "recall": tp / (tp + fn) if tp + fn else float("nan"),
+        "touchdown_latency_frames": float(np.median(on)) if on else float("nan"),
+        "touchdown_latency_max_frames": float(np.max(np.abs(on))) if on else float("nan"),
+        "liftoff_latency_frames": float(np.median(off)) if off else float("nan"),
+        "liftoff_latency_max_frames": float(np.max(np.abs(off))) if off else float("nan"),
+        "stances": phases,
+        "stances_missed": missed,
+    }
+
+
+def _context(seq, model) -> MethodContext:
+    """What a user has (no ground truth beyond the first pose)."""
+    return MethodContext(
+        frames=np.asarray(seq.frames),
+        camera=seq.camera,
+        model=model,
+        q0=np.asarray(seq.qpos[0], float),
+        constraints=(),
+        prior=tuple(seq.prior),
+        fps=float(seq.fps),
+    )
+
+
+def always_on(seq, model) -> tuple:
+    """The prior's contact sites on its ground plane in every frame."""
+    opt = contact_options(_context(seq, model))
+    if opt is None or opt.ground is None:
+        raise geotrack.GeoTrackError(
+            f"scene {seq.config.get('scene')!r} has no 'contact' prior with a ground "
+            "direction: nothing to study here (try --scene walk)"
+        )
+    return tuple(geotrack.SiteConstraint(s, opt.ground, opt.weight) for s in opt.sites)
+
+
+def run_seed(seq, *, progress: bool = False) -> tuple[list[dict], dict]:
+    """Every tracker of :data:`TRACKERS` on ``seq``: summary rows, and the true and
+    detected contacts (site -> (T,) bool) of the automatic run."""
+    model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    truth = E.truth_of(seq, model)
+    ground = always_on(seq, model)
+    sites = [c.site for c in ground]
+    true = true_contacts(seq, sites)
+    runs = {
+        "gradient": run_method(seq, "gradient", model=model, truth=truth, progress=progress),
+        "always-on": run_method(
+            dataclasses.replace(seq, constraints=ground),
+            "constrained",
+            model=model,
+            truth=truth,
+            progress=progress,
+        ),
+        "schedule": run_method(seq, "constrained", model=model, truth=truth, progress=progress),
+        "automatic": run_method(seq, "estimated", model=model, truth=truth, progress=progress),
+    }
+    found = detected_contacts(runs["automatic"].output.diagnostics, sites)
+    rows = []
+    for name, r in runs.items():
+        row = {
+            "tracker": name,
+            "mpjpe_mm": r.summary["mpjpe_mm"],
+            "skating_mm_per_frame": r.summary["site_slide_mm_per_frame"],
+            "site_err_mm": r.summary["site_err_mm"],
+            "status": r.output.status[-1] if r.output.status else "",
+            "lost_frames": int(sum(s == "LOST" for s in r.output.status)),
+        }
+        if name == "automatic":
+            row.update(detection(true, found))
+        rows.append(row)
+    return rows, {"true": true, "found": found}
+
+
+def _timeline_png(path: str, contacts: dict, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sites = list(contacts["true"])
+    fig, ax = plt.subplots(figsize=(10, 0.6 + 0.45 * len(sites)))
+    for k, s in enumerate(sites):
+        for (a, b), y, colour in [
+            *((r, k + 0.18, "tab:green") for r in _runs(contacts["true"][s])),
+            *((r, k - 0.18, "tab:orange") for r in _runs(contacts["found"][s])),
+        ]:
+            ax.broken_barh([(a - 0.5, b - a + 1)], (y - 0.15, 0.3), color=colour)
+    ax.set_yticks(range(len(sites)), sites)
+    ax.set_xlabel("frame")
+    ax.set_title(f"{title}: true stance (green, above) and detected contact (orange, below)")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def parser() -> Parser:
+    p = Parser(prog="python -m experiments.contacts", description=__doc__.split("\n")[0])
+    p.add_argument("--scene", default="walk")
+    p.add_argument("--seeds", type=seed_list, default=[0], help="e.g. 0-4 or 100,101")
+    p.add_argument("--frames", type=positive_int, default=None, help="clip length")
+    p.add_argument("--out", default=None, help="CSV of the results (written at the end)")
+    p.add_argument("--png", default=None, help="contact timeline of the first seed")
+    return p
+
+
+def run_all(args) -> int:
+    logging.getLogger("geotrack").setLevel(logging.ERROR)  # statuses are in the table
+    for path in (args.out, args.png):
+        if path:
+            check_out(Path(path).parent)
+    rows = []
+    for seed in args.seeds:
+        seq = sim_scenes.render(args.scene, seed=seed, n_frames=args.frames)
+        seed_rows, contacts = run_seed(seq)
+        for row in seed_rows:
+            rows.append({"scene": args.scene, "seed": seed, **row})
+            extra = ""
+            if row["tracker"] == "automatic":
+                extra = (
+                    f"; contacts precision {row['precision']:.3f} recall {row['recall']:.3f}, "
+                    f"latency on {row['touchdown_latency_frames']:+.0f} / off "
+                    f"{row['liftoff_latency_frames']:+.0f} frames"
+                )
+            print(
+                f"{args.scene} seed {seed} {row['tracker']:>9}: MPJPE {row['mpjpe_mm']:.1f} mm, "
+                f"skating {row['skating_mm_per_frame']:.2f} mm/frame, {row['status']}{extra}",
+                flush=True,
+            )
+        if args.png and seed == args.seeds[0]:
+            _timeline_png(args.png, contacts, f"{args.scene} seed {seed}")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        write_csv(args.out, pd.DataFrame(rows), float_format="%.6g")
+    return 0
+
+
+def main(argv=None) -> int:
+    return cli_main("experiments.contacts", parser(), run_all, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
