@@ -1,0 +1,49 @@
+"""experiments.contacts: scoring detected contacts against the true stance phases."""
+
+import numpy as np
+import pytest
+
+from experiments.contacts import detected_contacts, detection
+
+
+def _mask(t, *runs):
+    m = np.zeros(t, bool)
+    for a, b in runs:
+        m[a : b + 1] = True
+    return m
+
+
+def test_perfect_detection():
+    true = {"heel": _mask(30, (0, 9), (20, 29))}
+    d = detection(true, {"heel": true["heel"].copy()})
+    assert d["precision"] == d["recall"] == 1.0
+    # the first stance is under way in frame 0 (no touch-down), the last lasts to the end
+    assert d["touchdown_latency_frames"] == 0 and d["liftoff_latency_frames"] == 0
+    assert d["stances"] == 2 and d["stances_missed"] == 0
+
+
+def test_late_touch_down_and_early_lift_off_are_signed():
+    true = {"heel": _mask(40, (5, 14), (25, 34))}
+    found = {"heel": _mask(40, (7, 13), (26, 36))}  # +2 / -1, +1 / +2
+    d = detection(true, found)
+    assert d["touchdown_latency_frames"] == 1.5  # median of +2, +1
+    assert d["liftoff_latency_frames"] == 0.5  # median of -1, +2
+    assert d["touchdown_latency_max_frames"] == 2 and d["liftoff_latency_max_frames"] == 2
+    tp = 7 + 9
+    assert d["precision"] == pytest.approx(tp / (7 + 11))
+    assert d["recall"] == pytest.approx(tp / 20)
+
+
+def test_a_stance_nothing_overlaps_is_missed():
+    true = {"heel": _mask(30, (2, 8), (15, 20)), "toe": _mask(30, (2, 8))}
+    found = {"heel": _mask(30, (3, 8)), "toe": _mask(30, (2, 8))}
+    d = detection(true, found)
+    assert d["stances"] == 3 and d["stances_missed"] == 1
+    assert d["precision"] == 1.0
+
+
+def test_detected_contacts_reads_the_diagnostics_column():
+    diag = {"contacts": np.array(["heel|toe", "", "toe"], dtype=object)}
+    got = detected_contacts(diag, ["heel", "toe"])
+    np.testing.assert_array_equal(got["heel"], [True, False, False])
+    np.testing.assert_array_equal(got["toe"], [True, False, True])
