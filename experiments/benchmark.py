@@ -1,7 +1,8 @@
 """The benchmark: scenes × seeds × methods, medians over seeds with confidence intervals.
 
 ``python -m experiments.run benchmark [--scenes ski,door] [--seeds 100-109] [--methods ...]
-[--frames N] [--workers N | --scheduler tcp://HOST:PORT] --out DIR`` writes to ``DIR``:
+[--frames N] [--cameras N] [--workers N | --scheduler tcp://HOST:PORT] --out DIR`` writes to
+``DIR`` (with ``--cameras N`` every run tracks N cameras' views and is scored on the first):
 
 - ``leaderboard.csv``: one row per (scene, method, metric) with ``median``, ``ci_low``,
   ``ci_high``, ``n`` (seeds with a finite value) and ``interval`` (how the interval was
@@ -29,6 +30,7 @@ from scipy import stats
 
 from experiments.executor import Render, Track, run_tasks
 from experiments.io import staged_dir, write_csv, write_json, write_text
+from experiments.methods import get_methods
 
 __all__ = [
     "DEV_SEEDS",
@@ -170,7 +172,13 @@ def leaderboard_markdown(board: pd.DataFrame, runs: pd.DataFrame, meta: dict) ->
     lines = [
         "# Leaderboard\n",
         f"Seeds {meta['seeds']} ({seed_set(meta['seeds'])} seeds, docs/protocol.md), "
-        f"{meta['workers']} worker(s), wall time {meta['wall_time_s']:.0f} s. Each cell: "
+        f"{meta['workers']} worker(s), wall time {meta['wall_time_s']:.0f} s. "
+        + (
+            f"{meta['n_cameras']} cameras (all views tracked; scored on the first). "
+            if meta.get("n_cameras", 1) > 1
+            else ""
+        )
+        + "Each cell: "
         "median over seeds [interval]; interval = "
         + ", ".join(
             {
@@ -188,10 +196,12 @@ def leaderboard_markdown(board: pd.DataFrame, runs: pd.DataFrame, meta: dict) ->
     return "\n".join(lines)
 
 
-def tasks(scenes, seeds, methods, *, n_frames=None, width=None, height=None) -> list[Track]:
+def tasks(
+    scenes, seeds, methods, *, n_frames=None, width=None, height=None, n_cameras=1
+) -> list[Track]:
     return [
         Track(
-            Render(scene, seed, n_frames=n_frames, width=width, height=height),
+            Render(scene, seed, n_frames=n_frames, width=width, height=height, n_cameras=n_cameras),
             method,
             tags={"scene": scene, "seed": seed},
         )
@@ -210,6 +220,7 @@ def run_benchmark(
     n_frames=None,
     width=None,
     height=None,
+    n_cameras=1,
     workers=1,
     scheduler=None,
     progress=True,
@@ -218,12 +229,23 @@ def run_benchmark(
 ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run the benchmark and write ``out``; returns (leaderboard, runs).
 
-    ``metadata(config, wall_s, methods)`` makes the run.json record (experiments.run).
+    ``n_cameras`` > 1 renders that many cameras and the methods (all with
+    ``Method.views``) track every view. ``metadata(config, wall_s, methods)`` makes the
+    run.json record (experiments.run).
     """
     t0 = time.perf_counter()
     seeds = list(seeds)
+    get_methods(methods, n_cameras=n_cameras)  # refused before any render
     results = run_tasks(
-        tasks(scenes, seeds, methods, n_frames=n_frames, width=width, height=height),
+        tasks(
+            scenes,
+            seeds,
+            methods,
+            n_frames=n_frames,
+            width=width,
+            height=height,
+            n_cameras=n_cameras,
+        ),
         workers=workers,
         scheduler=scheduler,
         resume=resume,
@@ -242,10 +264,16 @@ def run_benchmark(
         "n_frames": n_frames,
         "width": width,
         "height": height,
+        "n_cameras": n_cameras,
         "workers": "scheduler" if scheduler else workers,
         "scheduler": scheduler,
     }
-    meta = {"seeds": seeds, "workers": config["workers"], "wall_time_s": wall}
+    meta = {
+        "seeds": seeds,
+        "workers": config["workers"],
+        "wall_time_s": wall,
+        "n_cameras": n_cameras,
+    }
     with staged_dir(out) as tmp:
         write_csv(tmp / "runs.csv", runs, float_format="%.6g")
         write_csv(tmp / "leaderboard.csv", board, float_format="%.6g")

@@ -90,9 +90,18 @@ def scene_names() -> list[str]:
 
 
 def render_scene(
-    scene: str, *, n_frames=None, seed=0, width=None, height=None, noise_sigma=0.0, shading=True
+    scene: str,
+    *,
+    n_frames=None,
+    seed=0,
+    width=None,
+    height=None,
+    noise_sigma=0.0,
+    shading=True,
+    n_cameras=1,
 ):
-    """``sim_scenes.render`` with the disk cache on (GEOTRACK_CACHE)."""
+    """``sim_scenes.render`` with the disk cache on (GEOTRACK_CACHE); ``n_cameras`` > 1
+    adds the views of cameras 2..N (``seq.views``, ``seq.cameras``)."""
     names = scene_names()
     if scene not in names:
         raise GeoTrackError(f"unknown scene {scene!r}; valid scenes are {', '.join(names)}")
@@ -105,6 +114,7 @@ def render_scene(
         noise_sigma=noise_sigma,
         shading=shading,
         cache=True,
+        n_cameras=n_cameras,
     )
 
 
@@ -119,6 +129,15 @@ class Render:
     height: int | None = None
     noise_sigma: float = 0.0
     shading: bool = True
+    n_cameras: int = 1
+
+    def identity(self) -> dict:
+        """The render's settings (JSON-ready); ``n_cameras`` only when above 1, so that a
+        one-camera render keeps the task and render keys it had before the field existed."""
+        d = dataclasses.asdict(self)
+        if d["n_cameras"] == 1:
+            del d["n_cameras"]
+        return d
 
     def load(self):
         """The rendered sequence (from the render cache), without depth and segmentation."""
@@ -170,6 +189,7 @@ class Track:
         """What determines the task's numbers (JSON-ready)."""
         d = dataclasses.asdict(self)
         d.pop("tags")
+        d["render"] = None if self.render is None else self.render.identity()
         return d
 
 
@@ -391,7 +411,7 @@ def run_tasks(
 
 
 def _render_key(render: Render) -> str:
-    payload = json.dumps(dataclasses.asdict(render), sort_keys=True)
+    payload = json.dumps(render.identity(), sort_keys=True)
     return "render-" + hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 

@@ -16,6 +16,11 @@ Adding a method is one line::
 
 ``Method.fn(ctx) -> MethodOutput``; ``ctx.callback(frame_index, run=0)`` must be called after
 every frame (it drives the progress bar; ``run`` counts repeated passes over the video).
+
+Several cameras: a method registered with ``views=True`` takes, for a render of N > 1
+cameras, ``ctx.frames`` as a tuple of N clips and ``ctx.camera`` as a tuple of N cameras
+(the convention of ``geotrack.track``); with one camera it gets one clip and one Camera as
+always. :func:`get_methods` refuses the others for N > 1.
 """
 
 from __future__ import annotations
@@ -53,8 +58,11 @@ class MethodContext:
 
     Attributes
     ----------
-    frames : ndarray of shape (T, H, W, 3) uint8
-    camera : geotrack.Camera
+    frames : ndarray of shape (T, H, W, 3) uint8, or a tuple of them
+        The video; with several cameras (only for a method with ``views``) one clip per
+        camera, synchronised, in the order of ``camera``.
+    camera : geotrack.Camera, or a tuple of them
+        The calibrated camera; with several cameras one per clip of ``frames``.
     model : geotrack.BodyModel
     q0 : ndarray of shape (nq,)
         The first pose (the only ground truth a tracker reads).
@@ -139,12 +147,15 @@ PRIOR = frozenset({"prior"})
 @dataclass(frozen=True)
 class Method:
     """A registered method: ``fn(ctx)`` reads ``ctx.constraints`` / ``ctx.prior`` only if
-    named in ``reads`` (checked by tests/experiments/test_honest.py)."""
+    named in ``reads`` (checked by tests/experiments/test_honest.py); with ``views`` it also
+    tracks several cameras at once (``ctx.frames`` and ``ctx.camera`` tuples, one per
+    camera), without it one camera only."""
 
     name: str
     description: str
     fn: Callable[[MethodContext], MethodOutput]
     reads: frozenset = frozenset()
+    views: bool = False
 
 
 METHODS: dict[str, Method] = {}
@@ -158,13 +169,24 @@ def register(method: Method) -> Method:
     return method
 
 
-def get_methods(names=None) -> list[Method]:
-    """The methods called ``names`` (all registered ones if None), in the order given."""
+def get_methods(names=None, *, n_cameras: int = 1) -> list[Method]:
+    """The methods called ``names`` (all registered ones if None), in the order given.
+
+    With ``n_cameras`` > 1 only methods with ``views`` qualify: None means all of those,
+    and a named method without ``views`` is an error naming it and the ones that qualify.
+    """
     if names is None:
-        return list(METHODS.values())
+        return [m for m in METHODS.values() if m.views or n_cameras == 1]
     unknown = [n for n in names if n not in METHODS]
     if unknown:
         raise GeoTrackError(f"unknown method(s) {unknown}; valid methods are {', '.join(METHODS)}")
+    single = [n for n in names if n_cameras > 1 and not METHODS[n].views]
+    if single:
+        several = [m.name for m in METHODS.values() if m.views]
+        raise GeoTrackError(
+            f"method(s) {', '.join(single)} track one camera only; with {n_cameras} cameras "
+            f"use {', '.join(several)} (e.g. --methods gradient,constrained)"
+        )
     return [METHODS[n] for n in names]
 
 
@@ -201,6 +223,9 @@ def _from_track(result, surfaces=()) -> MethodOutput:
 
 
 def _tracker(options: Callable[[], Any], use_constraints: bool):
+    """geotrack.track with ``options()``; one camera or several (``ctx.frames`` and
+    ``ctx.camera`` are passed on as they are: geotrack.track takes both forms)."""
+
     def fn(ctx: MethodContext) -> MethodOutput:
         cons = ctx.scaled_constraints() if use_constraints else ()
         result = geotrack.track(
@@ -394,6 +419,7 @@ register(
         "paper-gradient",
         "paper's literal method (TrackerOptions.paper()), gradient constraint only",
         _tracker(lambda: geotrack.TrackerOptions.paper(), False),
+        views=True,
     )
 )
 register(
@@ -402,6 +428,7 @@ register(
         "paper's literal method + the scene's constraints (eq. 9)",
         _tracker(lambda: geotrack.TrackerOptions.paper(), True),
         reads=CONSTRAINTS,
+        views=True,
     )
 )
 register(
@@ -409,6 +436,7 @@ register(
         "gradient",
         "robust default tracker, gradient constraint only",
         _tracker(lambda: geotrack.TrackerOptions(), False),
+        views=True,
     )
 )
 register(
@@ -417,6 +445,7 @@ register(
         "robust default tracker + the scene's known constraints",
         _tracker(lambda: geotrack.TrackerOptions(), True),
         reads=CONSTRAINTS,
+        views=True,
     )
 )
 register(

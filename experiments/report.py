@@ -83,7 +83,14 @@ def write_tables(out: Path, scene: str, results: Mapping, config: dict) -> pd.Da
         f"# {scene}: summary\n",
         f"{config.get('n_frames')} frames, {config.get('width')}x{config.get('height')}, "
         f"noise σ = {config.get('noise_sigma')}, shading = {config.get('shading')}, "
-        f"seed = {config.get('seed')}. Means over frames; lost_frame = first frame with "
+        f"seed = {config.get('seed')}"
+        + (
+            f", {config['n_cameras']} cameras (all views tracked; scores, figures and videos "
+            "of the first)"
+            if config.get("n_cameras", 1) > 1
+            else ""
+        )
+        + ". Means over frames; lost_frame = first frame with "
         f"MPJPE > {summary['lost_threshold_mm'].iloc[0]:g} mm (−1: never). Definitions: "
         "results/METRICS.md.\n",
         markdown_table(summary, SUMMARY_COLUMNS),

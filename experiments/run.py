@@ -3,10 +3,10 @@
 Usage::
 
     python -m experiments.run ski|door|all [--frames N] [--seed S] [--width W --height H]
-        [--noise SIGMA] [--no-shading] [--methods a,b] [--out DIR] [--workers N]
-        [--scheduler tcp://HOST:PORT] [--no-progress]
+        [--noise SIGMA] [--no-shading] [--methods a,b] [--cameras N] [--out DIR]
+        [--workers N] [--scheduler tcp://HOST:PORT] [--no-progress]
     python -m experiments.run benchmark [--scenes ski,door] [--seeds 100-109] [--methods a,b]
-        [--frames N] [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]
+        [--frames N] [--cameras N] [--workers N | --scheduler tcp://HOST:PORT] [--out DIR]
     python -m experiments.run ablate weights|noise|shading|speed|components|rounds ski|door|all
         [same options] [--seeds 0-2]
     python -m experiments.run ablate robustness ski|door|all [--seeds 0-4] [--cells PATTERNS]
@@ -19,6 +19,14 @@ the files listed in :mod:`experiments.report` (plus SHA256SUMS of the trajectori
 :mod:`experiments.robustness`). ``--jobs`` is an alias of ``--workers``. Everything
 parallel runs on :mod:`experiments.executor`. Ctrl-C exits with 130 and leaves no
 half-written file.
+
+``--cameras N`` (2 to 4; single runs and the benchmark) renders N cameras and tracks all
+their views with the methods that take several (``Method.views``: gradient, constrained,
+paper-gradient, paper-constrained); naming another method is an error, and without
+``--methods`` the others are left out with a note on stderr. Scoring, figures and videos
+use the first camera. The default output directories get ``_cameras<N>``
+(``results/ski_cameras2``, ``results/benchmark_cameras2``) so that the one-camera results
+stay.
 Library use: :func:`run_scene` returns a :class:`SceneResult` (and writes only if ``out``).
 """
 
@@ -54,6 +62,8 @@ from experiments.executor import render_scene, scene_names
 from experiments.io import staged_dir, write_json, write_text
 from experiments.methods import METHODS, get_methods
 from experiments.runner import MethodResult, evaluate_sequence
+from geotrack.errors import GeoTrackError
+from sim_scenes import MAX_CAMERAS
 
 __all__ = ["SceneResult", "run_scene", "render_scene", "parser", "run", "main"]
 
@@ -204,15 +214,21 @@ def run_scene(
     trajectories=True,
     videos=True,
     lost_mm=None,
+    n_cameras=1,
 ) -> SceneResult:
     """Render (cached) ``scene``, run ``methods`` (default: all registered), score them.
 
     Parameters
     ----------
     scene : str or sim_scenes.Sequence
-        A scene name (rendered with the other arguments) or an already rendered sequence.
+        A scene name (rendered with the other arguments) or an already rendered sequence
+        (tracked with every camera it has).
     methods : sequence of str, optional
-        Method ids (see ``experiments.methods.METHODS``).
+        Method ids (see ``experiments.methods.METHODS``); with several cameras only
+        methods with ``views`` (the default: all of those).
+    n_cameras : int
+        Cameras of the render of a scene name (1-4); the methods track all their views,
+        the scores, figures and videos are of the first.
     out : path, optional
         Results directory to write (metrics, summary, run.json, trajectories, figures, and
         with ``videos`` an overlay video per method in ``videos/``, not committed).
@@ -226,7 +242,9 @@ def run_scene(
     SceneResult
     """
     t0 = time.perf_counter()
-    chosen = [m.name for m in get_methods(methods)]
+    if not isinstance(scene, str):
+        n_cameras = len(scene.cameras)
+    chosen = [m.name for m in get_methods(methods, n_cameras=n_cameras)]
     if out is not None:
         check_out(out)
     if isinstance(scene, str):
@@ -239,6 +257,7 @@ def run_scene(
                 height=height,
                 noise_sigma=noise_sigma,
                 shading=shading,
+                n_cameras=n_cameras,
             )
         name = scene
     else:
@@ -249,7 +268,7 @@ def run_scene(
     )
     summary = pd.DataFrame([r.summary for r in results.values()])
     config = dict(seq.config)
-    config.update({"scene": name, "methods": chosen, "jobs": jobs})
+    config.update({"scene": name, "methods": chosen, "jobs": jobs, "n_cameras": n_cameras})
     wall = time.perf_counter() - t0
     if out is not None:
         out = Path(out)
@@ -323,6 +342,13 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-shading", action="store_true", help="pure-albedo rendering")
     p.add_argument(
+        "--cameras",
+        type=positive_int,
+        default=1,
+        help=f"single runs and benchmark: render 1-{MAX_CAMERAS} cameras and track all views "
+        "(methods that take several; default 1); scored on the first camera",
+    )
+    p.add_argument(
         "--methods",
         default=None,
         help="comma-separated method ids (default all: " + ", ".join(METHODS) + ")",
@@ -331,7 +357,8 @@ def parser() -> argparse.ArgumentParser:
         "--out",
         default=None,
         help="output directory (default ./results/<scene>, ./results/benchmark or "
-        "./results/ablations under the current directory)",
+        "./results/ablations under the current directory; with --cameras N > 1 "
+        "<scene>_camerasN, benchmark_camerasN)",
     )
     p.add_argument(
         "--workers",
@@ -442,13 +469,42 @@ def _check(args) -> list[str] | None:
     if args.scenes is not None and args.target[0] != "benchmark":
         raise UsageError("--scenes is for 'benchmark' only; give the scene as SCENE")
     if args.methods is None:
-        return None
-    return _names(args.methods, list(METHODS), "--methods", "method")
+        return _multiview(args, None)
+    return _multiview(args, _names(args.methods, list(METHODS), "--methods", "method"))
+
+
+def _multiview(args, methods: list[str] | None) -> list[str] | None:
+    """With ``--cameras N > 1``: the named methods if they all take several views (else a
+    usage error naming them), or without ``--methods`` those that do, with a note."""
+    if args.cameras > MAX_CAMERAS:
+        raise UsageError(f"--cameras must be between 1 and {MAX_CAMERAS}; got {args.cameras}")
+    if args.cameras == 1:
+        return methods
+    if args.target[0] == "ablate":
+        raise UsageError(
+            "--cameras is for single runs and the benchmark; the ablations track one camera "
+            "(drop --cameras)"
+        )
+    try:
+        chosen = [m.name for m in get_methods(methods, n_cameras=args.cameras)]
+    except GeoTrackError as err:
+        raise UsageError(str(err)) from None
+    if methods is None:
+        left = [m for m in METHODS if m not in chosen]
+        print(
+            f"experiments.run: --cameras {args.cameras}: leaving out {', '.join(left)} "
+            "(one camera only)",
+            file=sys.stderr,
+        )
+    return chosen
 
 
 def _results(args, name: str) -> Path:
-    """The output directory: --out, else ./results/<name> (never inside the package)."""
-    return Path(args.out) if args.out else Path.cwd() / "results" / name
+    """The output directory: --out, else ./results/<name> (never inside the package),
+    ./results/<name>_cameras<N> with several cameras."""
+    if args.out:
+        return Path(args.out)
+    return Path.cwd() / "results" / (name + (f"_cameras{args.cameras}" if args.cameras > 1 else ""))
 
 
 def _outputs(args, kind: str | None, scenes: list[str]) -> dict[str, Path]:
@@ -490,6 +546,7 @@ def _run(args, methods, kind, scenes, outs) -> int:
             n_frames=args.frames,
             width=args.width,
             height=args.height,
+            n_cameras=args.cameras,
             progress=progress,
             resume=not args.no_resume,
             metadata=run_metadata,
@@ -546,6 +603,7 @@ def _run(args, methods, kind, scenes, outs) -> int:
             jobs=execution["workers"],
             scheduler=args.scheduler,
             videos=not args.no_videos,
+            n_cameras=args.cameras,
         )
         print(report.markdown_table(result.summary, report.SUMMARY_COLUMNS))
         print(f"{scene}: wrote {outs[scene]} in {result.wall_s:.1f} s")

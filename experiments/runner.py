@@ -36,11 +36,12 @@ class MethodResult:
 
 
 def subsample(seq, stride: int):
-    """A view of ``seq`` with every ``stride``-th frame (speed ablation): frames, qpos,
-    depth and segmentation strided, fps divided by ``stride``."""
+    """A view of ``seq`` with every ``stride``-th frame (speed ablation): frames (of every
+    camera), qpos, depth and segmentation strided, fps divided by ``stride``."""
     if stride == 1:
         return seq
     changes = {"frames": seq.frames[::stride], "qpos": seq.qpos[::stride], "fps": seq.fps / stride}
+    changes["extra_views"] = tuple(v[::stride] for v in seq.extra_views)
     for name in ("depth", "segmentation"):
         if getattr(seq, name, None) is not None:
             changes[name] = getattr(seq, name)[::stride]
@@ -89,9 +90,12 @@ def reweighted(seq, weight: float):
 
 
 def _context_args(seq, model, weight_scale: float, overrides: dict) -> dict:
+    """What a method gets from ``seq``; a render of several cameras gives all its views
+    (tuples of clips and cameras, MethodContext), one camera the clip and Camera."""
+    several = len(seq.cameras) > 1
     return dict(
-        frames=np.asarray(seq.frames),
-        camera=seq.camera,
+        frames=tuple(np.asarray(v) for v in seq.views) if several else np.asarray(seq.frames),
+        camera=tuple(seq.cameras) if several else seq.camera,
         model=model,
         q0=np.asarray(seq.qpos[0], dtype=float),
         constraints=tuple(seq.constraints),
@@ -126,8 +130,9 @@ def run_method(
     truth=None,
     position: int = 0,
 ) -> MethodResult:
-    """Run one registered method on ``seq`` in this process and score it."""
-    (m,) = get_methods([method])
+    """Run one registered method on ``seq`` (with every camera it has) in this process and
+    score it (on the first camera where a camera is needed)."""
+    (m,) = get_methods([method], n_cameras=len(seq.cameras))
     model = model or geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
     ctx_args = _context_args(seq, model, weight_scale, dict(options_overrides or {}))
     out = _run_one(ctx_args, m, len(seq.frames), position, progress)
@@ -151,6 +156,8 @@ def evaluate_sequence(
     Parameters
     ----------
     seq : sim_scenes.Sequence
+        With several cameras (``seq.cameras``) the methods track all views; the default
+        methods are then those with ``Method.views``, and naming another is an error.
     jobs : int
         1 runs in this process; N > 1 on a LocalCluster of N worker processes
         (:func:`experiments.executor.run_tasks`; constraints must pickle).
@@ -165,7 +172,7 @@ def evaluate_sequence(
     -------
     dict of method name to MethodResult, in the order of ``methods``.
     """
-    chosen = get_methods(methods)
+    chosen = get_methods(methods, n_cameras=len(seq.cameras))
     overrides = dict(options_overrides or {})
     if (jobs > 1 or scheduler is not None) and len(chosen) > 1:
         tasks = [
