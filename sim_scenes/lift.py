@@ -162,8 +162,8 @@ def params(seed: int, attempt: int = 0) -> LiftParams:
         trunk_deg=float(rng.uniform(52.0, 62.0)),
         stance_deg=float(rng.uniform(5.0, 9.0)),
         cam_distance=float(rng.uniform(3.0, 3.4)),
-        cam_azimuth_deg=float(side * rng.uniform(30.0, 50.0)),
-        cam_height=float(rng.uniform(1.5, 1.9)),
+        cam_azimuth_deg=float(side * rng.uniform(25.0, 40.0)),
+        cam_height=float(rng.uniform(2.0, 2.5)),
     )
 
 
@@ -424,8 +424,10 @@ def _box_corners(p: LiftParams, heights) -> np.ndarray:
 
 
 def _fit_camera(p: LiftParams, model, qpos, heights, width: int, height: int) -> Camera:
-    """A static camera in front of the person, turned ``cam_azimuth_deg`` to one side (a
-    3/4 front view: both hands and feet visible), framing the body and the box."""
+    """A static camera in front of the person, turned ``cam_azimuth_deg`` to one side and
+    looking down from ``cam_height`` (a 3/4 front view: the far hand shows above the box;
+    at 320x240, seeds 0 and 1, it covers 45-70 pixels against 30-40 from 1.7 m at 40
+    degrees), framing the body and the box over the clip."""
     pts, rad = _render.geom_spheres(model, qpos)
     box = _box_corners(p, heights)
     pts, rad = np.concatenate([pts, box]), np.concatenate([rad, np.zeros(len(box))])
