@@ -24,6 +24,8 @@ __all__ = [
     "CAMERA_NAME",
     "MAX_SIZE",
     "look_at",
+    "frame_spheres",
+    "orbit_camera",
     "add_camera",
     "set_lighting",
     "check_size",
@@ -89,6 +91,17 @@ def frame_spheres(eye, target, pts, rad, *, width: int, height: int, margin: flo
     return look_at(
         eye, target, fovy=float(np.degrees(2 * np.arctan(tan_half))), width=width, height=height
     )
+
+
+def orbit_camera(
+    centre, azimuth_rad: float, distance: float, eye_height: float, pts, rad, **frame
+) -> Camera:
+    """A camera at horizontal ``distance`` from ``centre`` (3,) in the world direction
+    ``azimuth_rad`` (from +x toward +y), ``eye_height`` above the floor, framing the
+    spheres ``pts``, ``rad`` (:func:`frame_spheres`; ``frame``: its width, height, margin)."""
+    eye = centre + distance * np.array([np.cos(azimuth_rad), np.sin(azimuth_rad), 0.0])
+    eye[2] = eye_height
+    return frame_spheres(eye, centre, pts, rad, **frame)
 
 
 def check_size(width, height) -> tuple[int, int]:

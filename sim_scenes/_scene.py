@@ -30,7 +30,18 @@ from sim_scenes.sequence import Sequence  # noqa: E402
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["Motion", "render_motion_impl", "check_qpos"]
+__all__ = [
+    "Motion",
+    "render_motion_impl",
+    "check_qpos",
+    "noise_length",
+    "check_n_frames",
+    "check_smooth",
+    "first_valid",
+]
+
+#: Image rows of the scenes' default resolution, at which their texture scale is set.
+REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +84,60 @@ class Motion:
     env_qpos: dict = field(default_factory=dict)
     prior: tuple = ()
     up: tuple = (0.0, 0.0, 1.0)
+
+
+def noise_length(camera: Camera, qpos, texture_px: float) -> float:
+    """The texture noise length (m, for body.set_noise_length) that the body, at its mean
+    distance from ``camera`` over the trajectory ``qpos`` (T, nq; free root first), shows
+    with image correlation length ``texture_px`` at the default resolution (480 rows), so
+    that a scene is the same world at every resolution."""
+    f_ref = camera.fy * REFERENCE_HEIGHT / camera.height
+    distance = float(np.mean(camera.to_camera(np.asarray(qpos)[:, :3])[:, 2]))
+    return texture_px * distance / f_ref
+
+
+def check_n_frames(scene: str, n_frames: int, max_frames: int, fps: float, what: str) -> None:
+    """Refuse a clip longer than the ``max_frames`` a scene's ``what`` is planned for."""
+    if n_frames > max_frames:
+        raise GeoTrackError(
+            f"the {scene} scene has at most {max_frames} frames ({what} is planned for "
+            f"{max_frames / fps:.0f} s); got n_frames={n_frames}"
+        )
+
+
+def check_smooth(scene: str, model, qpos, joints, limit_deg: float) -> None:
+    """Raise GeoTrackError if one of the hinge ``joints`` of the body ``model`` moves more
+    than ``limit_deg`` between two frames of ``qpos`` (T, nq): key postures jumping
+    between local solutions, or an IK switching branches."""
+    adr = [model.joint(j).qposadr[0] for j in joints]
+    step = np.degrees(np.abs(np.diff(np.asarray(qpos)[:, adr], axis=0)))
+    if step.size and step.max() > limit_deg:
+        t, j = np.unravel_index(np.argmax(step), step.shape)
+        raise GeoTrackError(
+            f"{scene} motion jumps: {joints[j]} moves {step[t, j]:.1f} deg between "
+            f"frames {t} and {t + 1} (limit {limit_deg} deg)"
+        )
+
+
+def first_valid(scene: str, seed: int, attempts: int, draw, make):
+    """The first seeded draw whose motion passes a scene's checks.
+
+    ``draw(seed, attempt)`` gives the parameters of attempt 0, 1, ...; ``make(params)``
+    solves and checks the motion, raising GeoTrackError when a check fails. Returns
+    ``(attempt, params, make(params))``; after ``attempts`` failures raises GeoTrackError
+    listing them.
+    """
+    failures = []
+    for attempt in range(attempts):
+        p = draw(seed, attempt)
+        try:
+            return attempt, p, make(p)
+        except GeoTrackError as err:
+            failures.append(f"attempt {attempt}: {err}")
+    raise GeoTrackError(
+        f"{scene} scene: no valid motion for seed {seed} in {attempts} attempts "
+        f"({'; '.join(failures)}); try another seed"
+    )
 
 
 #: Azimuths (degrees, about ``Motion.up`` through the first camera's target) of the

@@ -65,9 +65,9 @@ from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Cylinder, FixedPoint, Plane, SiteConstraint  # noqa: E402
-from sim_scenes import _ik, _render, body  # noqa: E402
-from sim_scenes._contacts import penetrations  # noqa: E402
-from sim_scenes._scene import Motion  # noqa: E402
+from sim_scenes import _ik, _render, _scene, body  # noqa: E402
+from sim_scenes._contacts import check_no_penetration  # noqa: E402
+from sim_scenes._scene import Motion, check_smooth, first_valid  # noqa: E402
 
 __all__ = [
     "DEFAULTS",
@@ -177,7 +177,6 @@ _IK_TOL = 1e-7
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
 _TEXTURE_PX = 2.5  # image correlation length of the noise at 640x480 (docs/facts.md: 1.5-3.5)
-_REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True)
@@ -451,28 +450,11 @@ def _counts(geom1: str, geom2: str) -> bool:
     return not env1 and (geom1 in _RIGHT_ARM_GEOMS) != (geom2 in _RIGHT_ARM_GEOMS)
 
 
-def _check_penetration(p: DoorParams, body_model, qpos, angles) -> None:
+def _check(p: DoorParams, body_model, qpos, angles) -> None:
+    """Raise GeoTrackError if geoms interpenetrate or a tracked joint jumps."""
     scene = _render.compile_xml(_merged_xml(p), "door scene")
-    joint_map = _render.JointMap(scene, body_model)
-    hinge = scene.joint(HINGE_JOINT).qposadr[0]
-    for i in range(len(qpos)):
-        q = scene.qpos0.copy()
-        joint_map.apply(qpos[i], q)
-        q[hinge] = angles[i]
-        bad = [b for b in penetrations(scene, q) if _counts(*b[:2])]
-        if bad:
-            raise GeoTrackError(f"door scene: geoms interpenetrate at frame {i}: {bad[:3]}")
-
-
-def _check_smooth(model, qpos) -> None:
-    adr = [model.joint(j).qposadr[0] for j in TRACKED_JOINTS]
-    step = np.degrees(np.abs(np.diff(qpos[:, adr], axis=0)))
-    if step.size and step.max() > _MAX_STEP_DEG:
-        t, j = np.unravel_index(np.argmax(step), step.shape)
-        raise GeoTrackError(
-            f"door motion jumps: {TRACKED_JOINTS[j]} moves {step[t, j]:.1f} deg between "
-            f"frames {t} and {t + 1} (limit {_MAX_STEP_DEG} deg)"
-        )
+    check_no_penetration("door", scene, body_model, qpos, {HINGE_JOINT: angles}, _counts)
+    check_smooth("door", body_model, qpos, TRACKED_JOINTS, _MAX_STEP_DEG)
 
 
 # -- camera ---------------------------------------------------------------------------------
@@ -483,40 +465,24 @@ def _fit_camera(p: DoorParams, model, qpos, width: int, height: int) -> Camera:
     centre = pts.mean(axis=0)
     # Behind the person's right shoulder, looking at the hand between the body and the door.
     b = stance(p)[1] + np.radians(180.0 + 45.0 + p.cam_azimuth_deg)
-    eye = centre + p.cam_distance * np.array([np.cos(b), np.sin(b), 0.0])
-    eye[2] = p.cam_height
-    return _render.frame_spheres(eye, centre, pts, rad, width=width, height=height, margin=1.08)
+    return _render.orbit_camera(
+        centre, b, p.cam_distance, p.cam_height, pts, rad, width=width, height=height, margin=1.08
+    )
 
 
 def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> Motion:
     """The door scene's motion, camera and constraints (see sim_scenes._scene)."""
-    if n_frames > MAX_FRAMES:
-        raise GeoTrackError(
-            f"the door scene has at most {MAX_FRAMES} frames (the opening is planned for "
-            f"{MAX_FRAMES / fps:.0f} s); got n_frames={n_frames}"
-        )
+    _scene.check_n_frames("door", n_frames, MAX_FRAMES, fps, "the opening")
     plan = max(n_frames, _PLAN_FRAMES)
-    failures = []
-    for attempt in range(_MAX_ATTEMPTS):
-        p = params(seed, attempt)
-        try:
-            model, qpos, angles = solve(p, plan, fps)
-            _check_penetration(p, model, qpos, angles)
-            _check_smooth(model, qpos)
-            break
-        except GeoTrackError as err:
-            failures.append(f"attempt {attempt}: {err}")
-    else:
-        raise GeoTrackError(
-            f"door scene: no valid motion for seed {seed} in {_MAX_ATTEMPTS} attempts "
-            f"({'; '.join(failures)}); try another seed"
-        )
+
+    def make(p: DoorParams):
+        model, qpos, angles = solve(p, plan, fps)
+        _check(p, model, qpos, angles)
+        return model, qpos, angles
+
+    attempt, p, (model, qpos, angles) = first_valid("door", seed, _MAX_ATTEMPTS, params, make)
     camera = _fit_camera(p, model, qpos, width, height)
-    # Texture scale for the camera at the default resolution, so the scene is the same
-    # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
-    f_ref = camera.fy * _REFERENCE_HEIGHT / height
-    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
-    noise_length = _TEXTURE_PX * distance / f_ref
+    noise_length = _scene.noise_length(camera, qpos, _TEXTURE_PX)
     return Motion(
         scene_xml=scene_xml(p, noise_length=noise_length),
         body_xml=body.body_xml(noise_length=noise_length),

@@ -52,9 +52,9 @@ from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Curve, FixedPoint, Plane, SiteConstraint  # noqa: E402
-from sim_scenes import _ik, _render, body  # noqa: E402
-from sim_scenes._contacts import penetrations  # noqa: E402
-from sim_scenes._scene import Motion  # noqa: E402
+from sim_scenes import _ik, _render, _scene, body  # noqa: E402
+from sim_scenes._contacts import check_no_penetration  # noqa: E402
+from sim_scenes._scene import Motion, check_smooth, first_valid  # noqa: E402
 
 __all__ = [
     "DEFAULTS",
@@ -104,7 +104,6 @@ _UPPER = frozenset({"chest", "neck", "head"})
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
 _TEXTURE_PX = 2.5  # image correlation length of the noise at 640x480 (docs/facts.md: 1.5-3.5)
-_REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True)
@@ -387,29 +386,12 @@ def _counts(geom1: str, geom2: str) -> bool:
     return bool({geom1, geom2} & _UPPER) and bool({geom1, geom2} & _LEGS)
 
 
-def _check_penetration(p: LiftParams, body_model, qpos, heights) -> None:
+def _check(p: LiftParams, body_model, qpos, heights) -> None:
+    """Raise GeoTrackError if geoms interpenetrate or a joint jumps."""
     scene = _render.compile_xml(_merged_xml(p), "lift scene")
-    joint_map = _render.JointMap(scene, body_model)
-    lift = scene.joint(LIFT_JOINT).qposadr[0]
-    for i in range(len(qpos)):
-        q = scene.qpos0.copy()
-        joint_map.apply(qpos[i], q)
-        q[lift] = heights[i]
-        bad = [b for b in penetrations(scene, q) if _counts(*b[:2])]
-        if bad:
-            raise GeoTrackError(f"lift scene: geoms interpenetrate at frame {i}: {bad[:3]}")
-
-
-def _check_smooth(model, qpos) -> None:
-    names = [model.joint(j).name for j in range(1, model.njnt)]
-    adr = [model.joint(j).qposadr[0] for j in names]
-    step = np.degrees(np.abs(np.diff(qpos[:, adr], axis=0)))
-    if step.size and step.max() > _MAX_STEP_DEG:
-        t, j = np.unravel_index(np.argmax(step), step.shape)
-        raise GeoTrackError(
-            f"lift motion jumps: {names[j]} moves {step[t, j]:.1f} deg between frames {t} "
-            f"and {t + 1} (limit {_MAX_STEP_DEG} deg)"
-        )
+    check_no_penetration("lift", scene, body_model, qpos, {LIFT_JOINT: heights}, _counts)
+    hinges = [body_model.joint(j).name for j in range(1, body_model.njnt)]
+    check_smooth("lift", body_model, qpos, hinges, _MAX_STEP_DEG)
 
 
 def _box_corners(p: LiftParams, heights) -> np.ndarray:
@@ -433,40 +415,24 @@ def _fit_camera(p: LiftParams, model, qpos, heights, width: int, height: int) ->
     pts, rad = np.concatenate([pts, box]), np.concatenate([rad, np.zeros(len(box))])
     centre = pts.mean(axis=0)
     b = np.radians(p.cam_azimuth_deg)
-    eye = centre + p.cam_distance * np.array([np.cos(b), np.sin(b), 0.0])
-    eye[2] = p.cam_height
-    return _render.frame_spheres(eye, centre, pts, rad, width=width, height=height, margin=1.08)
+    return _render.orbit_camera(
+        centre, b, p.cam_distance, p.cam_height, pts, rad, width=width, height=height, margin=1.08
+    )
 
 
 def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> Motion:
     """The lift scene's motion, camera and constraints (see sim_scenes._scene)."""
-    if n_frames > MAX_FRAMES:
-        raise GeoTrackError(
-            f"the lift scene has at most {MAX_FRAMES} frames (the lift is planned for "
-            f"{MAX_FRAMES / fps:.0f} s); got n_frames={n_frames}"
-        )
+    _scene.check_n_frames("lift", n_frames, MAX_FRAMES, fps, "the lift")
     plan = max(n_frames, _PLAN_FRAMES)
-    failures = []
-    for attempt in range(_MAX_ATTEMPTS):
-        p = params(seed, attempt)
-        try:
-            model, qpos, heights = solve(p, plan, fps)
-            _check_penetration(p, model, qpos, heights)
-            _check_smooth(model, qpos)
-            break
-        except GeoTrackError as err:
-            failures.append(f"attempt {attempt}: {err}")
-    else:
-        raise GeoTrackError(
-            f"lift scene: no valid motion for seed {seed} in {_MAX_ATTEMPTS} attempts "
-            f"({'; '.join(failures)}); try another seed"
-        )
+
+    def make(p: LiftParams):
+        model, qpos, heights = solve(p, plan, fps)
+        _check(p, model, qpos, heights)
+        return model, qpos, heights
+
+    attempt, p, (model, qpos, heights) = first_valid("lift", seed, _MAX_ATTEMPTS, params, make)
     camera = _fit_camera(p, model, qpos, heights, width, height)
-    # Texture scale for the camera at the default resolution, so the scene is the same
-    # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
-    f_ref = camera.fy * _REFERENCE_HEIGHT / height
-    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
-    noise_length = _TEXTURE_PX * distance / f_ref
+    noise_length = _scene.noise_length(camera, qpos, _TEXTURE_PX)
     points = foot_points(model, p)
     return Motion(
         scene_xml=scene_xml(p, noise_length=noise_length),

@@ -38,8 +38,8 @@ from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Plane, SiteConstraint  # noqa: E402
-from sim_scenes import _ik, _render, body  # noqa: E402
-from sim_scenes._contacts import penetrations  # noqa: E402
+from sim_scenes import _ik, _render, _scene, body  # noqa: E402
+from sim_scenes._contacts import check_no_penetration  # noqa: E402
 from sim_scenes._scene import Motion  # noqa: E402
 
 __all__ = [
@@ -93,7 +93,6 @@ _PLAN_FRAMES = DEFAULTS["n_frames"]
 # best), set through NOISE_LENGTH_PER_REPEAT; measured per part at 640x480, seed 0: 1.1-3.9
 # px, mean 2.2 (thin capsules and the skis at grazing angles come out finer).
 _TEXTURE_PX = 3.0
-_REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True)
@@ -365,31 +364,17 @@ def build(
 
     ``ski_params`` (from :func:`params`, e.g. another slope angle) replaces the seeded ones.
     """
-    if n_frames > MAX_FRAMES:
-        raise GeoTrackError(
-            f"the ski scene has at most {MAX_FRAMES} frames (the slope run is planned for "
-            f"{MAX_FRAMES / fps:.0f} s); got n_frames={n_frames}"
-        )
+    _scene.check_n_frames("ski", n_frames, MAX_FRAMES, fps, "the slope run")
     p = _seeded(seed) if ski_params is None else ski_params
     plan = max(n_frames, _PLAN_FRAMES)
     model, qpos = _solve(p, plan, fps)
     camera = _fit_camera(p, model, qpos, width, height)
-    # Texture scale for the camera at the default resolution, so the scene is the same
-    # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
-    f_ref = camera.fy * _REFERENCE_HEIGHT / height
-    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
-    noise_length = _TEXTURE_PX * distance / f_ref
+    noise_length = _scene.noise_length(camera, qpos, _TEXTURE_PX)
     env = scene_xml(p.slope_deg)
     merged = _render.compile_xml(
         body.to_string(body.merge(body.parse(env), body.parse(body_xml()))), "ski scene"
     )
-    joint_map = _render.JointMap(merged, model)
-    for i in range(plan):
-        q_scene = merged.qpos0.copy()
-        joint_map.apply(qpos[i], q_scene)
-        bad = penetrations(merged, q_scene)
-        if bad:
-            raise GeoTrackError(f"ski scene: geoms interpenetrate at frame {i}: {bad[:3]}")
+    check_no_penetration("ski", merged, model, qpos)
     plane = slope_plane(p.slope_deg)
     return Motion(
         scene_xml=env,

@@ -34,6 +34,17 @@ def ski_image(scene_cache):
     return sim_scenes.render("ski", n_frames=6, seed=0)
 
 
+def site_trajectory(model, qpos, site):
+    """World positions (T, 3) of ``site`` of the MjModel ``model`` over ``qpos`` (T, nq)."""
+    data = mujoco.MjData(model)
+    out = []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        out.append(data.site(site).xpos.copy())
+    return np.array(out)
+
+
 def body_poses(seq):
     """Body frames over the sequence: positions (T, nbody, 3) and rotations (T, nbody, 3, 3)."""
     model = mujoco.MjModel.from_xml_string(seq.body_xml)

@@ -8,6 +8,7 @@ import pytest
 import geotrack  # noqa: F401  (selects the GL backend before mujoco is imported)
 import sim_scenes
 from sim_scenes import door
+from tests.sim_scenes.conftest import site_trajectory
 
 FPS = door.DEFAULTS["fps"]
 N = door.DEFAULTS["n_frames"]
@@ -25,18 +26,8 @@ def body_model(motion):
     return mujoco.MjModel.from_xml_string(motion.body_xml)
 
 
-def _sites(model, qpos, site):
-    data = mujoco.MjData(model)
-    out = []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        out.append(data.site(site).xpos.copy())
-    return np.array(out)
-
-
 def test_grip_site_on_circle_every_frame(motion, body_model):
-    grip = _sites(body_model, motion.qpos, door.GRIP_SITE)
+    grip = site_trajectory(body_model, motion.qpos, door.GRIP_SITE)
     assert len(motion.constraints) == 2
     for c in motion.constraints:
         assert c.site == "grip_r"
@@ -56,7 +47,7 @@ def test_door_angle_range_and_door_follows_hand(motion, body_model):
     assert 60.0 <= opened <= 90.0
     assert np.all(np.diff(angles) >= 0)  # the door only opens
     # The door's angle is the hand's angle around the hinge axis (axis -z: clockwise).
-    grip = _sites(body_model, motion.qpos, door.GRIP_SITE)
+    grip = site_trajectory(body_model, motion.qpos, door.GRIP_SITE)
     hand = np.unwrap(np.arctan2(grip[:, 1], grip[:, 0]))
     np.testing.assert_allclose(-(hand - hand[0]), angles, atol=1e-6)
 
@@ -169,7 +160,7 @@ def test_render_shows_hand_at_grip():
     )
     model = mujoco.MjModel.from_xml_string(seq.body_xml)
     hand = model.body("hand_r").id
-    uv = np.rint(seq.camera.project(_sites(model, seq.qpos, "grip_r"))).astype(int)
+    uv = np.rint(seq.camera.project(site_trajectory(model, seq.qpos, "grip_r"))).astype(int)
     hits = 0
     for t, (u, v) in enumerate(uv):
         hits += bool(np.any(seq.segmentation[t, v - 1 : v + 2, u - 1 : u + 2] == hand))
@@ -207,7 +198,7 @@ def test_planted_feet_are_fixed_points(body_model):
     assert [c.site for c in fixed] == list(door.FOOT_SITES)
     for c in fixed:
         # measured 0.0 m: the root and the legs never move (test_joint_limits_and_still_joints)
-        assert np.max(c.surface.distance(_sites(body_model, full.qpos, c.site))) <= 1e-6
+        assert np.max(c.surface.distance(site_trajectory(body_model, full.qpos, c.site))) <= 1e-6
     assert full.prior == (*door.prior(), geotrack.SurfacePrior(door.FOOT_SITES, "point"))
     bare = door.whole_body(seq, feet=False)
     assert [c.site for c in bare.constraints] == [door.GRIP_SITE] * 2

@@ -9,6 +9,7 @@ import pytest
 import geotrack  # noqa: F401  (selects the GL backend before mujoco is imported)
 import sim_scenes
 from sim_scenes import lift
+from tests.sim_scenes.conftest import site_trajectory
 
 FPS = lift.DEFAULTS["fps"]
 N = lift.DEFAULTS["n_frames"]
@@ -35,16 +36,6 @@ def scene(motion):
     )
 
 
-def _sites(model, qpos, site):
-    data = mujoco.MjData(model)
-    out = []
-    for q in qpos:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        out.append(data.site(site).xpos.copy())
-    return np.array(out)
-
-
 def _scene_states(scene, body_model, motion, frames):
     """MjData of the merged scene at each of ``frames`` (body and box set)."""
     jmap = sim_scenes._render.JointMap(scene, body_model)
@@ -61,7 +52,7 @@ def test_feet_stay_at_their_fixed_points_flat_on_the_floor(motion, body_model):
     fixed = [c for c in motion.constraints if isinstance(c.surface, geotrack.FixedPoint)]
     assert [c.site for c in fixed] == list(lift.FOOT_SITES)
     for c in fixed:
-        p = _sites(body_model, motion.qpos, c.site)
+        p = site_trajectory(body_model, motion.qpos, c.site)
         # IK polishes to ~1e-15 m; the brief's bound is 1e-6 m.
         assert np.max(c.surface.distance(p)) <= 1e-6
         assert abs(p[0, 2]) <= 1e-9  # on the floor z = 0 at frame 0
@@ -85,7 +76,7 @@ def test_grips_on_their_vertical_lines(motion, body_model):
         assert a.offset == pytest.approx(p.handle_x) and b.offset == pytest.approx(
             sign * p.handle_y
         )
-        grip = _sites(body_model, motion.qpos, c.site)
+        grip = site_trajectory(body_model, motion.qpos, c.site)
         assert np.max(c.surface.distance(grip)) <= 1e-6
         assert np.ptp(grip[:, 2]) > 0.5  # the grip does move along its line: the lift
 
@@ -201,7 +192,7 @@ def test_render_shows_hands_on_the_box_handles(body_model):
     p = lift.params(0, m.params["attempt"])
     for s in "lr":
         hand = body_model.body(f"hand_{s}").id
-        uv = np.rint(small.project(_sites(body_model, seq.qpos, f"grip_{s}"))).astype(int)
+        uv = np.rint(small.project(site_trajectory(body_model, seq.qpos, f"grip_{s}"))).astype(int)
         for t, (u, v) in enumerate(uv):
             # Measured 2026-12-15 at 160x120, seed 0: 33-40 pixels of the near hand, 13-14
             # of the far one (partly behind the box); checked with a 2x margin.
