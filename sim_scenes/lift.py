@@ -33,6 +33,14 @@ geotrack.prior (plane, sphere, cylinder, circle, point), so the grips have no pr
 true lines are in ``constraints`` (what the "constrained" methods are told).
 
 Every joint is tracked (like ``door-full``).
+
+Measured (2026-12-15, dev seeds 0 and 1, 640x480, 100 frames, ``experiments.run lift
+--methods gradient,constrained``): with these constraints the default tracker keeps the
+foot sites within 0.04 mm of their points and the grips within 0.03 mm of their lines;
+MPJPE 3.57 and 7.46 mm, against 45.0 and 60.6 mm gradient-only. Two points per foot leave
+its roll about the heel-toe line free, and the far foot rolls (seed 1: the far shank 92 mm
+off at the last frame, its heel and toe on their points); a third sole point per foot, off
+that line, fixed too gave 1.65 and 6.19 mm (an experiment, not the scene's constraints).
 """
 
 from __future__ import annotations
