@@ -2,7 +2,7 @@
 
 >>> import sim_scenes
 >>> sim_scenes.names()
-['door', 'door-full', 'ski']
+['door', 'door-full', 'ski', 'walk']
 >>> seq = sim_scenes.render("ski", n_frames=10, width=320, height=240)  # doctest: +SKIP
 
 ``render`` renders a registered scene (cached in ``$GEOTRACK_CACHE``); ``render_motion``
@@ -33,7 +33,7 @@ __all__ = ["names", "render", "render_motion", "scene_module", "Sequence", "Moti
 log = logging.getLogger(__name__)
 
 # Registry: scene name -> module (module + MJCF of the same name, see sim_scenes._scene).
-_SCENES = {"door": "sim_scenes.door", "ski": "sim_scenes.ski"}
+_SCENES = {"door": "sim_scenes.door", "ski": "sim_scenes.ski", "walk": "sim_scenes.walk"}
 # Variants: name -> (base scene, function of the base module: Sequence -> Sequence).
 _VARIANTS = {"door-full": ("door", "whole_body")}
 _MAX_FRAMES = 10_000
@@ -81,7 +81,8 @@ def render(
         Scene name, e.g. ``"ski"``, or a variant such as ``"door-full"`` (rendered as its
         base scene, then transformed; see the module docstring).
     n_frames, width, height : int, optional
-        Defaults per scene (ski: 140 frames, 640x480; door, door-full: 100 frames, 640x480).
+        Defaults per scene (ski: 140 frames, 640x480; door, door-full: 100 frames, 640x480;
+        walk: 150 frames, 640x480).
     seed : int
         Seeds the scene's variation (timing, geometry, camera placement) and the noise.
     noise_sigma : float

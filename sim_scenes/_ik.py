@@ -4,12 +4,13 @@ Given a reference pose ``q_ref`` (from a scene's key trajectories) and constrain
 ``site ∈ locus``, find the pose nearest to ``q_ref`` (in the tangent space of the joints that
 may move) with every constraint residual ``<= tol`` metres and every hinge in its range:
 
-    stage 1:  min_x |Δ(q_ref, q(x))|²  s.t.  c(q(x)) = 0,  lo <= x <= hi
+    stage 1:  min_x |W Δ(q_ref, q(x))|²  s.t.  c(q(x)) = 0,  lo <= x <= hi
               (sequential quadratic programming: each step solves the KKT system of the
               linearised problem; variables that would leave their range are held at it)
     stage 2:  min_x |c(q(x))|²  from the stage-1 solution (trust-region polish)
 
-with ``q(x) = q_init ⊕ x`` (mj_integratePos), bounds from the joint limits, and analytic
+with ``q(x) = q_init ⊕ x`` (mj_integratePos), ``W`` a diagonal of per-joint weights (1 unless
+given: a heavier joint keeps closer to its reference), bounds from the joint limits, and analytic
 Jacobians from MuJoCo site Jacobians (``mj_jacSite``). Residuals per constraint type:
 surfaces give their signed distance, a Curve two, a FixedPoint three; an optional
 "flat" condition ``(R_site a)·n = 0`` keeps a site axis ``a`` parallel to a plane of normal
@@ -68,14 +69,14 @@ class IKResult:
 
 
 class _Problem:
-    def __init__(self, model, q_init, q_ref, constraints, flats, joints):
+    def __init__(self, model, q_init, q_ref, constraints, flats, joints, weights=None):
         self.model = model
         self.data = mujoco.MjData(model)
         self.q_init = q_init
         self.q_ref = q_ref
         self.constraints = constraints
         self.flats = flats
-        dofs, lo, hi = [], [], []
+        dofs, lo, hi, w = [], [], [], []
         for name in joints:
             try:
                 j = model.joint(name)
@@ -87,6 +88,7 @@ class _Problem:
             jtype = mujoco.mjtJoint(j.type[0])
             ndof = {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}.get(jtype, 1)
             dofs.extend(range(j.dofadr[0], j.dofadr[0] + ndof))
+            w.extend([float((weights or {}).get(name, 1.0))] * ndof)
             if ndof == 1 and j.limited[0]:
                 q0 = q_init[j.qposadr[0]]
                 lo.append(j.range[0] - q0)
@@ -96,6 +98,7 @@ class _Problem:
                 hi.extend([np.inf] * ndof)
         self.dofs = np.asarray(dofs, dtype=int)
         self.bounds = (np.asarray(lo), np.asarray(hi))
+        self.weights2 = np.square(w) if weights else None  # None: the unweighted problem
         self.site_ids = [model.site(c.site).id for c in constraints]
         self.flat_ids = [model.site(f.site).id for f in flats]
         self._key = None
@@ -175,11 +178,15 @@ def _sqp(prob: _Problem, x: np.ndarray) -> tuple[np.ndarray, int]:
         for _ in range(n):
             free = ~fixed
             dx = target.copy()
-            # min |r + dx|² s.t. c + J dx = 0 over the free variables (KKT system)
+            # min |W (r + dx)|² s.t. c + J dx = 0 over the free variables (KKT system)
             Jf = J[:, free]
             k = len(c)
-            kkt = np.block([[np.eye(free.sum()), Jf.T], [Jf, np.zeros((k, k))]])
-            rhs = np.concatenate([-r[free], -c - J[:, fixed] @ target[fixed]])
+            if prob.weights2 is None:
+                top, r_free = np.eye(free.sum()), r[free]
+            else:
+                top, r_free = np.diag(prob.weights2[free]), prob.weights2[free] * r[free]
+            kkt = np.block([[top, Jf.T], [Jf, np.zeros((k, k))]])
+            rhs = np.concatenate([-r_free, -c - J[:, fixed] @ target[fixed]])
             dx[free] = np.linalg.lstsq(kkt, rhs, rcond=None)[0][: free.sum()]
             new = x + dx
             out = free & ((new < lo) | (new > hi))
@@ -202,6 +209,7 @@ def solve_ik(
     flats: Sequence[Flat] = (),
     q_init: np.ndarray | None = None,
     tol: float = 1e-9,
+    weights: dict | None = None,
 ) -> IKResult:
     """Pose nearest ``q_ref`` (nq,) that satisfies ``constraints`` and ``flats``.
 
@@ -221,6 +229,9 @@ def solve_ik(
         Starting values of ``joints`` (e.g. the previous frame's solution); default ``q_ref``.
     tol : float
         Largest acceptable residual, metres.
+    weights : dict of str -> float, optional
+        Weight of a joint's distance from ``q_ref`` (every DOF of a free joint alike;
+        metres and radians); joints not named weigh 1.
     """
     q_ref = np.asarray(q_ref, dtype=float)
     if q_ref.shape != (model.nq,):
@@ -252,7 +263,10 @@ def solve_ik(
         ):
             a = model.jnt_qposadr[j]
             q_init[a] = np.clip(q_init[a], *model.jnt_range[j])
-    prob = _Problem(model, q_init, q_ref, list(constraints), list(flats), list(joints))
+    bad = {k: v for k, v in (weights or {}).items() if k not in joints or not v > 0}
+    if bad:
+        raise GeoTrackError(f"IK weights {bad} must be > 0 and name joints in {list(joints)}")
+    prob = _Problem(model, q_init, q_ref, list(constraints), list(flats), list(joints), weights)
     x0 = np.zeros(len(prob.dofs))
 
     x, sqp_iters = _sqp(prob, x0)
