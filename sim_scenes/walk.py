@@ -10,19 +10,28 @@ to 1e-9 m.
 
 Timing: touchdown ``k`` (alternating feet) at ``T_k = phase + k * step_period``; each foot
 swings for ``swing_fraction * step_period`` before its touchdown, so both feet are down
-for ``(1 - swing_fraction) * step_period`` after every touchdown. In swing the foot stays
-flat; its sole centre moves from the previous landing to the next one with a minimum-jerk
-(quintic) progress ``s(u) = 10u³ - 15u⁴ + 6u⁵`` and rises by ``16 H u²(1 - u)²``
-(``u`` = swing phase, ``H`` = clearance at mid-swing): zero speed at lift-off and touchdown,
-the foot slowing smoothly as it lands, and close to the floor it rises faster than it moves
-forward.
+for ``(1 - swing_fraction) * step_period`` after every touchdown. In swing the toe moves
+from the previous landing to the next one with a minimum-jerk (quintic) progress
+``s(u) = 10u³ - 15u⁴ + 6u⁵`` and rises by ``16 H u²(1 - u)²`` (``u`` = swing phase, ``H`` =
+clearance at mid-swing): zero speed at lift-off and touchdown, the foot slowing smoothly as
+it lands, and close to the floor it rises faster than it moves forward. The foot pitches
+toes-down about the toe early in the swing (up to 20 degrees at u = 0.25, the heel higher
+than the toe; a stand-in for push-off that keeps the ankle inside its range) and is flat
+again well before it lands; its lateral axis stays horizontal.
 
 Motion: key trajectories (pelvis progress splined through the midpoints of the feet at
 every touchdown, lateral sway toward the stance foot, vertical bob, pelvis rotation and
 list; trunk counter-rotation; arms swinging against the legs) give a reference pose; the
 IK moves the root and the legs (hips, knees, ankles) as little as possible from it so that
 both feet are exactly where the gait puts them (stance feet at their landing points,
-swing feet on their prescribed paths). Arms, spine, neck and wrists keep their key values.
+swing feet on their prescribed paths); the root weighs 10 times a leg joint there, so the
+pelvis keeps to its reference. Arms, spine, neck and wrists keep their key values. Flat
+feet have no heel rise, so the trailing ankle reaches its 30 degree dorsiflexion limit
+around lift-off on some seeds (the IK keeps every joint in range).
+
+Camera: static, ahead of the walker and to one side, 35-50 degrees from the heading and
+2.0-2.6 m high (a 3/4 view from slightly above, so that the far leg and arm show between
+the near ones), fitted to frame the whole walk.
 
 The motion is a function of time: a render of n frames is the first n frames of a longer
 one with the same seed (the camera is fitted to max(n, 150) frames).
@@ -92,9 +101,8 @@ _THIGH, _SHANK = 0.42, 0.40
 _ANKLE_HEIGHT = 0.08
 _SOLE_AHEAD = 0.05
 _HALF_FOOT = 0.14
-_PELVIS_ABOVE_HIP = 0.06
-# Reference hip-to-ankle distance of the stance legs, metres (0.82 straight; 0.812: the
-# knee bent ~16 degrees), and the pelvis's sway toward the stance foot (m) and list (deg).
+# Reference hip-to-ankle distance of the stance legs, metres (0.82 straight; 0.817: the
+# knee bent ~10 degrees), and the pelvis's sway toward the stance foot (m) and list (deg).
 _LEG_REACH = 0.817
 _SWAY = 0.025
 _ROLL_DEG = 3.0
@@ -175,9 +183,9 @@ def _seeded(seed: int) -> WalkParams:
         first_side=str(rng.choice(_SIDES)),
         phase=float(rng.uniform(0.0, period)),
         cam_distance=float(rng.uniform(5.5, 6.5)),
-        cam_azimuth_deg=float(rng.uniform(45.0, 65.0)),
+        cam_azimuth_deg=float(rng.uniform(35.0, 50.0)),
         cam_side=float(rng.choice([-1.0, 1.0])),
-        cam_height=float(rng.uniform(1.3, 1.9)),
+        cam_height=float(rng.uniform(2.0, 2.6)),
     )
 
 
@@ -321,6 +329,11 @@ def _pelvis_height(p: WalkParams, steps, t: np.ndarray) -> np.ndarray:
             hip = planar["xy"][i] + rot @ (_HIP * [1, _LEFT[steps[j].side], 1])
             ankle = _ankle(steps[j].heel, steps[j].toe)
             reach = np.linalg.norm((ankle - hip)[:2])
+            if reach >= _LEG_REACH:
+                raise GeoTrackError(
+                    f"walk: a stance foot is {reach:.2f} m from the hip (step_length "
+                    f"{p.step_length:g} m); the legs reach {_LEG_REACH} m: take shorter steps"
+                )
             z.append(ankle[2] + np.sqrt(_LEG_REACH**2 - reach**2) - hip[2])
         heights.append(min(z))
     # shape-preserving (no dip below the knots that would bend the stance knees more)
@@ -424,6 +437,11 @@ def _solve(p: WalkParams, n: int, fps: float) -> tuple[np.ndarray, np.ndarray]:
     data = mujoco.MjData(model)
     steps = footsteps(p)
     t = np.arange(n) / fps
+    if t[-1] >= steps[-3].touchdown_s:
+        raise GeoTrackError(
+            f"walk: {n} frames at {fps:g} fps outlast the {_N_STEPS} planned steps of "
+            f"{p.step_period:g} s; use fewer frames or a longer step_period"
+        )
     keys = _keys(p, steps, t)
     flats = [_ik.Flat(f"toe_{s}", (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)) for s in _SIDES]
     qpos = np.empty((n, model.nq))
@@ -460,8 +478,8 @@ def _solve(p: WalkParams, n: int, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
 # -- camera ---------------------------------------------------------------------------------
 def _fit_camera(p: WalkParams, model, qpos, width: int, height: int) -> Camera:
-    """A static camera ahead of the walker and to one side (a 3/4 view: the walker comes
-    toward it obliquely), framing every geom over the trajectory."""
+    """A static camera ahead of the walker and to one side, above head height (a 3/4 view:
+    the walker comes toward it obliquely), framing every geom over the trajectory."""
     pts, rad = _render.geom_spheres(model, qpos)
     centre = pts.mean(axis=0)
     b = np.radians(p.heading_deg + p.cam_side * p.cam_azimuth_deg)
