@@ -13,6 +13,7 @@ environment, exposing
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from dataclasses import dataclass, field
@@ -26,11 +27,21 @@ import numpy as np  # noqa: E402
 from geotrack.camera import Camera  # noqa: E402
 from geotrack.errors import GeoTrackError  # noqa: E402
 from sim_scenes import _render, body  # noqa: E402
+from sim_scenes._contacts import penetrations  # noqa: E402
 from sim_scenes.sequence import Sequence  # noqa: E402
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["Motion", "render_motion_impl", "check_qpos"]
+_REFERENCE_HEIGHT = 480  # image rows at which the scenes' texture scale is set
+
+__all__ = [
+    "Motion",
+    "render_motion_impl",
+    "check_qpos",
+    "check_params",
+    "noise_length_m",
+    "check_no_penetration",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -73,6 +84,42 @@ class Motion:
     env_qpos: dict = field(default_factory=dict)
     prior: tuple = ()
     up: tuple = (0.0, 0.0, 1.0)
+
+
+def check_params(cls, seeded, overrides: dict, what: str):
+    """``seeded`` (a frozen dataclass of type ``cls``) with ``overrides`` replacing single
+    fields; an unknown field name raises GeoTrackError naming the known ones."""
+    known = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise GeoTrackError(f"unknown {what} parameters {unknown}; known: {known}")
+    return dataclasses.replace(seeded, **overrides)
+
+
+def noise_length_m(camera: Camera, qpos, height: int, texture_px: float) -> float:
+    """Body noise correlation length, metres, that images at ``texture_px`` pixels at the
+    root's mean distance from ``camera`` rendered at the scenes' reference 480 rows (not at
+    ``height``, the camera's own: the scene stays the same world at every resolution)."""
+    f_ref = camera.fy * _REFERENCE_HEIGHT / height
+    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
+    return texture_px * distance / f_ref
+
+
+def check_no_penetration(env_xml: str, body_xml: str, qpos, what: str) -> None:
+    """Raise GeoTrackError if geoms of the body in the environment interpenetrate in any
+    pose of ``qpos`` (T, nq of ``body_xml``); touching (a foot on the floor) is fine
+    (sim_scenes._contacts.penetrations)."""
+    body_model = _render.compile_xml(body_xml, f"{what} body_xml")
+    merged = _render.compile_xml(
+        body.to_string(body.merge(body.parse(env_xml), body.parse(body_xml))), what
+    )
+    joint_map = _render.JointMap(merged, body_model)
+    for i, q in enumerate(qpos):
+        q_scene = merged.qpos0.copy()
+        joint_map.apply(q, q_scene)
+        bad = penetrations(merged, q_scene)
+        if bad:
+            raise GeoTrackError(f"{what}: geoms interpenetrate at frame {i}: {bad[:3]}")
 
 
 #: Azimuths (degrees, about ``Motion.up`` through the first camera's target) of the

@@ -67,7 +67,7 @@ from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Cylinder, FixedPoint, Plane, SiteConstraint  # noqa: E402
 from sim_scenes import _ik, _render, body  # noqa: E402
 from sim_scenes._contacts import penetrations  # noqa: E402
-from sim_scenes._scene import Motion  # noqa: E402
+from sim_scenes._scene import Motion, noise_length_m  # noqa: E402
 
 __all__ = [
     "DEFAULTS",
@@ -177,7 +177,6 @@ _IK_TOL = 1e-7
 
 _PLAN_FRAMES = DEFAULTS["n_frames"]
 _TEXTURE_PX = 2.5  # image correlation length of the noise at 640x480 (docs/facts.md: 1.5-3.5)
-_REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True)
@@ -514,9 +513,7 @@ def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> M
     camera = _fit_camera(p, model, qpos, width, height)
     # Texture scale for the camera at the default resolution, so the scene is the same
     # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
-    f_ref = camera.fy * _REFERENCE_HEIGHT / height
-    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
-    noise_length = _TEXTURE_PX * distance / f_ref
+    noise_length = noise_length_m(camera, qpos, height, _TEXTURE_PX)
     return Motion(
         scene_xml=scene_xml(p, noise_length=noise_length),
         body_xml=body.body_xml(noise_length=noise_length),

@@ -23,7 +23,7 @@ frames and re-estimates it (sec. 4.1), so the prior states no direction.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from geotrack import _gl
@@ -39,8 +39,12 @@ from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import Plane, SiteConstraint  # noqa: E402
 from sim_scenes import _ik, _render, body  # noqa: E402
-from sim_scenes._contacts import penetrations  # noqa: E402
-from sim_scenes._scene import Motion  # noqa: E402
+from sim_scenes._scene import (  # noqa: E402
+    Motion,
+    check_no_penetration,
+    check_params,
+    noise_length_m,
+)
 
 __all__ = [
     "DEFAULTS",
@@ -93,7 +97,6 @@ _PLAN_FRAMES = DEFAULTS["n_frames"]
 # best), set through NOISE_LENGTH_PER_REPEAT; measured per part at 640x480, seed 0: 1.1-3.9
 # px, mean 2.2 (thin capsules and the skis at grazing angles come out finer).
 _TEXTURE_PX = 3.0
-_REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True)
@@ -117,11 +120,7 @@ def params(seed: int, **overrides) -> SkiParams:
 
     Keyword overrides replace single fields, e.g. ``params(0, slope_deg=25.0)``.
     """
-    known = [f.name for f in fields(SkiParams)]
-    unknown = sorted(set(overrides) - set(known))
-    if unknown:
-        raise GeoTrackError(f"unknown ski parameters {unknown}; known: {known}")
-    return replace(_seeded(seed), **overrides)
+    return check_params(SkiParams, _seeded(seed), overrides, "ski")
 
 
 def _seeded(seed: int) -> SkiParams:
@@ -376,20 +375,9 @@ def build(
     camera = _fit_camera(p, model, qpos, width, height)
     # Texture scale for the camera at the default resolution, so the scene is the same
     # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
-    f_ref = camera.fy * _REFERENCE_HEIGHT / height
-    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
-    noise_length = _TEXTURE_PX * distance / f_ref
+    noise_length = noise_length_m(camera, qpos, height, _TEXTURE_PX)
     env = scene_xml(p.slope_deg)
-    merged = _render.compile_xml(
-        body.to_string(body.merge(body.parse(env), body.parse(body_xml()))), "ski scene"
-    )
-    joint_map = _render.JointMap(merged, model)
-    for i in range(plan):
-        q_scene = merged.qpos0.copy()
-        joint_map.apply(qpos[i], q_scene)
-        bad = penetrations(merged, q_scene)
-        if bad:
-            raise GeoTrackError(f"ski scene: geoms interpenetrate at frame {i}: {bad[:3]}")
+    check_no_penetration(env, body_xml(), qpos, "ski scene")
     plane = slope_plane(p.slope_deg)
     return Motion(
         scene_xml=env,

@@ -45,7 +45,7 @@ knows (``prior``): the four sole sites touch one horizontal plane, the floor.
 from __future__ import annotations
 
 import functools
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from geotrack import _gl
@@ -61,8 +61,12 @@ from geotrack.errors import GeoTrackError  # noqa: E402
 from geotrack.prior import SurfacePrior  # noqa: E402
 from geotrack.surfaces import FixedPoint, SiteConstraint  # noqa: E402
 from sim_scenes import _ik, _render, body  # noqa: E402
-from sim_scenes._contacts import penetrations  # noqa: E402
-from sim_scenes._scene import Motion  # noqa: E402
+from sim_scenes._scene import (  # noqa: E402
+    Motion,
+    check_no_penetration,
+    check_params,
+    noise_length_m,
+)
 
 __all__ = [
     "DEFAULTS",
@@ -124,7 +128,6 @@ _PLAN_FRAMES = DEFAULTS["n_frames"]
 # Target image correlation length of the body noise at 640x480 (docs/facts.md: 1.5-3.5 px
 # tracks best), as the ski scene.
 _TEXTURE_PX = 3.0
-_REFERENCE_HEIGHT = 480
 
 
 @dataclass(frozen=True)
@@ -153,11 +156,7 @@ def params(seed: int, **overrides) -> WalkParams:
     """The seeded variation: step length, cadence, stance width, heading, swing height, arm
     swing, camera placement. Keyword overrides replace single fields, e.g.
     ``params(0, step_length=0.5)``."""
-    known = [f.name for f in fields(WalkParams)]
-    unknown = sorted(set(overrides) - set(known))
-    if unknown:
-        raise GeoTrackError(f"unknown walk parameters {unknown}; known: {known}")
-    p = replace(_seeded(seed), **overrides)
+    p = check_params(WalkParams, _seeded(seed), overrides, "walk")
     if not 0.0 < p.swing_fraction < 1.0:
         raise GeoTrackError(
             f"swing_fraction must be in (0, 1) (below 1 leaves double support); "
@@ -525,22 +524,11 @@ def build(
     qpos, stance = _solve(p, plan, float(fps))
     model = _render.compile_xml(body.body_xml(), "walk body_xml")
     camera = _fit_camera(p, model, qpos, width, height)
-    # Texture scale for the camera at the default resolution, so the scene is the same
-    # world at every resolution: correlation length _TEXTURE_PX at the mean distance.
-    f_ref = camera.fy * _REFERENCE_HEIGHT / height
-    distance = float(np.mean(camera.to_camera(qpos[:, :3])[:, 2]))
-    noise_length = _TEXTURE_PX * distance / f_ref
+    # Texture scale for the camera at the default resolution (the same world at every
+    # resolution): correlation length _TEXTURE_PX at the mean distance.
+    noise_length = noise_length_m(camera, qpos, height, _TEXTURE_PX)
     env = scene_xml()
-    merged = _render.compile_xml(
-        body.to_string(body.merge(body.parse(env), body.load_body())), "walk scene"
-    )
-    joint_map = _render.JointMap(merged, model)
-    for i in range(plan):
-        q_scene = merged.qpos0.copy()
-        joint_map.apply(qpos[i], q_scene)
-        bad = penetrations(merged, q_scene)
-        if bad:
-            raise GeoTrackError(f"walk scene: geoms interpenetrate at frame {i}: {bad[:3]}")
+    check_no_penetration(env, body.body_xml(), qpos, "walk scene")
     return Motion(
         scene_xml=env,
         body_xml=body.body_xml(noise_length=noise_length),

@@ -85,7 +85,7 @@ def test_bench_visible_points(benchmark, arm_problem):
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["--scene", "moon"], "unknown --scene 'moon'; valid: door, door-full, ski"),
+        (["--scene", "moon"], "unknown --scene 'moon'; valid: door, door-full, ski, walk"),
         (["--width", "320"], "both --width and --height"),
         (["--frames", "2"], "at least 3"),
         (["--methods", "dis-slow"], "valid: paper-constrained"),

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["moon"], "unknown scene 'moon'; valid: door, door-full, ski, all"),
+        (["moon"], "unknown scene 'moon'; valid: door, door-full, ski, walk, all"),
         (["ski", "door"], "expected one scene name or 'all'"),
         (["ski", "--frames", "0"], "expected a positive integer, got '0'"),
         (["ski", "--frames", "2"], "--frames must be at least 3"),
@@ -70,7 +70,7 @@ def test_module_entry_point_exits_1_without_traceback():
     )
     assert proc.returncode == 1
     assert proc.stderr.strip() == (
-        "experiments.run: error: unknown scene 'moon'; valid: door, door-full, ski, all "
+        "experiments.run: error: unknown scene 'moon'; valid: door, door-full, ski, walk, all "
         "(see --help)"
     )
     assert proc.stdout == ""
@@ -113,7 +113,7 @@ def test_parser_accepts_the_documented_options():
 
 def test_benchmark_defaults_to_every_scene_and_takes_a_scene_list():
     args = run.parser().parse_args(["benchmark", "--seeds", "100,101", "--workers", "2"])
-    assert run._targets(args) == ("benchmark", ["door", "door-full", "ski"])
+    assert run._targets(args) == ("benchmark", ["door", "door-full", "ski", "walk"])
     assert args.seeds == [100, 101] and args.workers == 2
     args = run.parser().parse_args(["benchmark", "--scenes", "ski", "--scheduler", "tcp://a:1"])
     assert run._targets(args) == ("benchmark", ["ski"])

@@ -13,7 +13,7 @@ from sim_scenes.__main__ import main
 
 
 def test_names():
-    assert sim_scenes.names() == ["door", "door-full", "ski"]
+    assert sim_scenes.names() == ["door", "door-full", "ski", "walk"]
 
 
 def test_save_load_roundtrip(ski_image, tmp_path):
@@ -84,7 +84,7 @@ def test_door_full_reuses_the_door_render(scene_cache):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"name": "skii"}, "unknown scene 'skii'; known scenes: door, door-full, ski"),
+        ({"name": "skii"}, "unknown scene 'skii'; known scenes: door, door-full, ski, walk"),
         ({"width": 0}, "width must be between 8 and 4096"),
         ({"height": 5000}, "height must be between 8 and 4096"),
         ({"width": 64.5}, "width must be an integer"),
@@ -101,13 +101,13 @@ def test_render_bad_input(kwargs, match):
 
 def test_cli_list(capsys):
     assert main(["list"]) == 0
-    assert capsys.readouterr().out.split() == ["door", "door-full", "ski"]
+    assert capsys.readouterr().out.split() == ["door", "door-full", "ski", "walk"]
 
 
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
-        (["render", "bogus"], "unknown scene 'bogus'; known scenes: door, door-full, ski"),
+        (["render", "bogus"], "unknown scene 'bogus'; known scenes: door, door-full, ski, walk"),
         (["render", "ski", "--width", "-4"], "width must be between 8 and 4096"),
     ],
 )
