@@ -2,7 +2,7 @@
 
 >>> import sim_scenes
 >>> sim_scenes.names()
-['door', 'door-full', 'lift', 'ski']
+['door', 'door-full', 'lift', 'ski', 'walk']
 >>> seq = sim_scenes.render("ski", n_frames=10, width=320, height=240)  # doctest: +SKIP
 
 ``render`` renders a registered scene (cached in ``$GEOTRACK_CACHE``); ``render_motion``
@@ -33,7 +33,12 @@ __all__ = ["names", "render", "render_motion", "scene_module", "Sequence", "Moti
 log = logging.getLogger(__name__)
 
 # Registry: scene name -> module (module + MJCF of the same name, see sim_scenes._scene).
-_SCENES = {"door": "sim_scenes.door", "lift": "sim_scenes.lift", "ski": "sim_scenes.ski"}
+_SCENES = {
+    "door": "sim_scenes.door",
+    "lift": "sim_scenes.lift",
+    "ski": "sim_scenes.ski",
+    "walk": "sim_scenes.walk",
+}
 # Variants: name -> (base scene, function of the base module: Sequence -> Sequence).
 _VARIANTS = {"door-full": ("door", "whole_body")}
 _MAX_FRAMES = 10_000
@@ -82,7 +87,7 @@ def render(
         base scene, then transformed; see the module docstring).
     n_frames, width, height : int, optional
         Defaults per scene (ski: 140 frames, 640x480; door, door-full, lift: 100 frames,
-        640x480).
+        640x480; walk: 240 frames at 60 fps, 640x480).
     seed : int
         Seeds the scene's variation (timing, geometry, camera placement) and the noise.
     noise_sigma : float

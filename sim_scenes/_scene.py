@@ -13,6 +13,7 @@ environment, exposing
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ __all__ = [
     "check_n_frames",
     "check_smooth",
     "first_valid",
+    "check_params",
 ]
 
 #: Image rows of the scenes' default resolution, at which their texture scale is set.
@@ -117,6 +119,16 @@ def check_smooth(scene: str, model, qpos, joints, limit_deg: float) -> None:
             f"{scene} motion jumps: {joints[j]} moves {step[t, j]:.1f} deg between "
             f"frames {t} and {t + 1} (limit {limit_deg} deg)"
         )
+
+
+def check_params(cls, seeded, overrides: dict, what: str):
+    """``seeded`` (a frozen dataclass of type ``cls``) with ``overrides`` replacing single
+    fields; an unknown field name raises GeoTrackError naming the known ones."""
+    known = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise GeoTrackError(f"unknown {what} parameters {unknown}; known: {known}")
+    return dataclasses.replace(seeded, **overrides)
 
 
 def first_valid(scene: str, seed: int, attempts: int, draw, make):

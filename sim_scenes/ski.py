@@ -23,7 +23,7 @@ frames and re-estimates it (sec. 4.1), so the prior states no direction.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from geotrack import _gl
@@ -116,11 +116,7 @@ def params(seed: int, **overrides) -> SkiParams:
 
     Keyword overrides replace single fields, e.g. ``params(0, slope_deg=25.0)``.
     """
-    known = [f.name for f in fields(SkiParams)]
-    unknown = sorted(set(overrides) - set(known))
-    if unknown:
-        raise GeoTrackError(f"unknown ski parameters {unknown}; known: {known}")
-    return replace(_seeded(seed), **overrides)
+    return _scene.check_params(SkiParams, _seeded(seed), overrides, "ski")
 
 
 def _seeded(seed: int) -> SkiParams:
