@@ -39,7 +39,15 @@ from experiments.methods import MethodContext, contact_options
 from experiments.runner import run_method
 from geotrack.io import atomic_path, write_csv
 
-__all__ = ["true_contacts", "detected_contacts", "detection", "always_on", "run_seed", "main"]
+__all__ = [
+    "user_context",
+    "true_contacts",
+    "detected_contacts",
+    "detection",
+    "always_on",
+    "run_seed",
+    "main",
+]
 
 TRACKERS = ("gradient", "always-on", "schedule", "automatic")
 
@@ -55,11 +63,14 @@ def true_contacts(seq, sites) -> dict[str, np.ndarray]:
 
 
 def detected_contacts(diagnostics: dict, sites) -> dict[str, np.ndarray]:
-    """Site -> (T,) bool from a track's ``contacts`` diagnostics column ("a|b" per frame)."""
+    """Site -> (T,) bool from a track's ``contacts`` diagnostics column (per frame "a|b",
+    as the experiments' tables hold it, or the FrameDiagnostics tuple)."""
     column = diagnostics.get("contacts")
     if column is None:
         raise geotrack.GeoTrackError("the track has no contacts column: not an automatic run")
-    held = [set(str(v).split("|")) if v else set() for v in column]
+    held = [
+        set(v) if isinstance(v, tuple | list) else set(str(v).split("|")) - {""} for v in column
+    ]
     return {s: np.array([s in h for h in held]) for s in sites}
 
 
@@ -108,7 +119,7 @@ def detection(truth: dict, found: dict) -> dict:
     }
 
 
-def _context(seq, model) -> MethodContext:
+def user_context(seq, model) -> MethodContext:
     """What a user has (no ground truth beyond the first pose)."""
     return MethodContext(
         frames=np.asarray(seq.frames),
@@ -123,7 +134,7 @@ def _context(seq, model) -> MethodContext:
 
 def always_on(seq, model) -> tuple:
     """The prior's contact sites on its ground plane in every frame."""
-    opt = contact_options(_context(seq, model))
+    opt = contact_options(user_context(seq, model))
     if opt is None or opt.ground is None:
         raise geotrack.GeoTrackError(
             f"scene {seq.config.get('scene')!r} has no 'contact' prior with a ground "

@@ -101,3 +101,49 @@ def test_ski_contacts_stay_on_the_slope(ski):
         _site_error_mm(body, held.qpos, ski.qpos, sites).mean()
         < _site_error_mm(body, free.qpos, ski.qpos, sites).mean()
     )
+
+
+@pytest.fixture(scope="module")
+def lift():
+    return sim_scenes.render("lift", n_frames=30, width=640, height=480)
+
+
+def test_lift_feet_stay_on_their_points_and_hands_on_the_handles(lift):
+    """Both feet planted (heel and toe fixed points) and both grips on vertical lines, the
+    whole body tracked (free root + every hinge)."""
+    body, held = _track(lift, lift.constraints)
+    _, free = _track(lift, ())
+    feet = [c for c in lift.constraints if isinstance(c.surface, geotrack.FixedPoint)]
+    assert len(feet) == 4
+    dist = np.array(
+        [
+            [c.surface.distance(body.site_positions(q, [c.site]))[0] for c in lift.constraints]
+            for q in held.qpos
+        ]
+    )
+    # measured 0.019 mm at most (seed 0, 30 frames); the issue's bar is 1 mm
+    assert dist.max() * 1e3 < 1.0
+    # measured MPJPE 1.49 mm constrained against 7.6 mm gradient-only (seed 0, 30 frames:
+    # 0.20x; the issue's bar is 0.5x)
+    assert _mpjpe_mm(body, held.qpos, lift.qpos) < 0.5 * _mpjpe_mm(body, free.qpos, lift.qpos)
+
+
+def test_walk_contacts_touch_down_when_the_foot_lands():
+    """Automatic contacts on the walk (first 40 frames, seed 0): the left foot, on the floor
+    in the given first pose, is held from frame 0; the right foot lands at frame 20 and is
+    held from then (the lift-off is the weak part, see docs/tracker.md)."""
+    from experiments import contacts as C
+    from experiments.methods import contact_options
+
+    seq = sim_scenes.render("walk", n_frames=40)
+    body = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    opt = contact_options(C.user_context(seq, body))
+    res = geotrack.track(seq.frames, seq.camera, body, seq.qpos[0], contacts=opt)
+    true = C.true_contacts(seq, opt.sites)
+    found = C.detected_contacts({"contacts": [d.contacts for d in res.diagnostics]}, opt.sites)
+    assert found["heel_l"][0] and found["toe_l"][0]
+    onset = int(np.argmax(true["heel_r"]))
+    assert onset == 20
+    # measured: detected at frame 20 for heel and toe (latency 0); bar 2 frames
+    for s in ("heel_r", "toe_r"):
+        assert found[s][onset + 2 :].all() and not found[s][: onset - 2].any(), s
