@@ -9,11 +9,14 @@ time:
   (with a known ``ground`` plane) whose height above the ground is at most
   ``on_height_m`` is in contact from this frame on. It is fixed where the contact began:
   its tracked position, dropped onto the ground plane when there is one.
-- **lift-off**: a site in contact is released when the image pulls it away from its
-  fixed point: ``image_pull_px`` for that site (how far one more Gauss–Newton step of the
-  image rows alone would move it, pixels; :class:`geotrack.FrameDiagnostics`) exceeds
-  ``off_pull_px``. The tracker then solves the frame again without it, so the foot
-  leaves the ground in the frame where the image shows it leaving.
+- **lift-off**: in every frame the tracker also solves the frame without the contacts of
+  each body in contact (a foot's heel and toe together); when that solution puts one of
+  them more than ``off_height_m`` above the ground (without a ground: that far from its
+  fixed point), the image shows the foot leaving, the site is released and the solution
+  without it kept. This costs one more solve per body in contact per frame. (A cheaper
+  cue, the one-step image pull of ``FrameDiagnostics.image_pull_px``, did not separate
+  stance from lift-off on the walk scene's dev seeds: 0.3-1.1 px in stance, 0.6-1.7 px in
+  the frames after lift-off.)
 - **re-arming**: a released site may touch down again only after it has been seen away
   from the ground (higher than ``arm_height_m``, or faster than ``arm_speed_m_s``), so
   a foot that just lifted is not planted again at once.
@@ -53,8 +56,9 @@ class ContactOptions:
         known; None: touch-down is decided from speed alone.
     on_speed_m_s, on_height_m : float
         Touch-down when the site is at most this fast and at most this high.
-    off_pull_px : float
-        Lift-off when the image would pull the site more than this many pixels.
+    off_height_m : float
+        Lift-off when the frame solved without the site puts it this high above the
+        ground (without a ground: this far from its fixed point).
     arm_speed_m_s, arm_height_m : float
         A released site may touch down again once seen faster / higher than this.
     weight : float
@@ -66,7 +70,7 @@ class ContactOptions:
     ground: Plane | None = None
     on_speed_m_s: float = 0.15
     on_height_m: float = 0.02
-    off_pull_px: float = 1.0
+    off_height_m: float = 0.01
     arm_speed_m_s: float = 0.3
     arm_height_m: float = 0.03
     weight: float = 1.0
@@ -86,7 +90,7 @@ class ContactOptions:
                 f"ContactOptions ground must be a geotrack.Plane or None; "
                 f"got {type(self.ground).__name__}"
             )
-        for name in ("fps", "on_speed_m_s", "on_height_m", "off_pull_px"):
+        for name in ("fps", "on_speed_m_s", "on_height_m", "off_height_m"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
                 raise GeoTrackError(f"ContactOptions.{name} must be a number > 0; got {v!r}")
@@ -106,8 +110,9 @@ class ContactDetector:
     """The per-site state machine of the module docstring (used by ``geotrack.Tracker``).
 
     ``constraints()`` are the fixed points of the sites in contact now; after each frame's
-    solve the tracker calls ``release(pulls)`` (sites to drop before solving again) and
-    ``update(index, positions)``."""
+    solve the tracker calls ``lifted(index, free)`` with the positions of each body's held
+    sites in the frame solved without them (sites to drop), then ``update(index,
+    positions)`` (touch-downs)."""
 
     def __init__(self, options: ContactOptions):
         self.opt = options
@@ -124,15 +129,26 @@ class ContactDetector:
         w = self.opt.weight
         return tuple(SiteConstraint(s, FixedPoint(self.points[s]), w) for s in self.in_contact)
 
-    def release(self, index: int, pulls_px: dict) -> tuple[str, ...]:
-        """Drop every contact the image pulls away by more than ``off_pull_px``; returns
-        the sites dropped (the frame is then solved again without them)."""
-        gone = tuple(s for s in self.in_contact if not pulls_px.get(s, 0.0) <= self.opt.off_pull_px)
+    def lifted(self, index: int, free: dict) -> tuple[str, ...]:
+        """Release the held sites that the frame solved without them (``free``: site ->
+        position) puts more than ``off_height_m`` above the ground (without a ground:
+        that far from their points); returns them."""
+        o = self.opt
+        gone = []
+        for s, p in free.items():
+            if s not in self.points:
+                continue
+            if o.ground is not None:
+                rise = float(o.ground.signed_distance(p[None])[0])
+            else:
+                rise = float(np.linalg.norm(p - self.points[s]))
+            if rise > o.off_height_m:
+                gone.append(s)
         for s in gone:
             del self.points[s]
             self.armed[s] = False
-            log.info("frame %d: %s lifts off (image pull %.2f px)", index, s, pulls_px.get(s))
-        return gone
+            log.info("frame %d: %s lifts off", index, s)
+        return tuple(gone)
 
     def update(self, index: int, positions: np.ndarray) -> tuple[str, ...]:
         """Positions (k, 3) of :attr:`sites` at this frame's final pose: touch-downs and

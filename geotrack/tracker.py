@@ -998,11 +998,12 @@ class Tracker:
             self._now += self.contacts.constraints()
 
     def _contacts(self, fit: dict, stacks, tpls, q_pred) -> dict:
-        """Lift-offs (the image pulls a contact away: solve again without it), then
-        touch-downs at the final pose (solve again with them)."""
+        """Lift-offs (solved without a body's contacts, the image lifts it off the ground:
+        release them), then touch-downs at the final pose (solve again with them)."""
         if fit["issues"]:  # a failed solve says nothing about the contacts
             return fit
         gains = [(list(v.gain), list(v.offset)) for v in self.views]
+        kept = gains  # the gains of the solve that stands
 
         def again():
             for view, (g, o) in zip(self.views, gains, strict=True):
@@ -1010,12 +1011,24 @@ class Tracker:
             self._set_constraints()
             return self._align(stacks, tpls, q_pred)
 
-        if self.contacts.release(self.index, fit["site_pull_px"]):
-            fit = again()
-            if fit["issues"]:
-                return fit
-        sites = self.contacts.sites
-        if self.contacts.update(self.index, self.body.site_positions(fit["q"], sites)):
+        det = self.contacts
+        held = det.in_contact
+        bodies = self.body.model.site_bodyid[self.body.site_ids(held)] if held else []
+        for b in dict.fromkeys(int(x) for x in bodies):  # each body in contact: a foot
+            mine = [s for s, x in zip(held, bodies, strict=True) if int(x) == b]
+            saved = {s: det.points.pop(s) for s in mine}
+            free = again()  # the frame without this body's contacts
+            det.points.update(saved)
+            pos = self.body.site_positions(free["q"], mine)
+            if not free["issues"] and det.lifted(self.index, dict(zip(mine, pos, strict=True))):
+                fit = again() if set(det.in_contact) & set(mine) else free
+                kept = [(list(v.gain), list(v.offset)) for v in self.views]
+            else:  # the solve before stands, with its brightness gains
+                for view, (g, o) in zip(self.views, kept, strict=True):
+                    view.gain, view.offset = list(g), list(o)
+        self._set_constraints()
+        sites = det.sites
+        if det.update(self.index, self.body.site_positions(fit["q"], sites)):
             fit = again()
         return fit
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from experiments.contacts import detected_contacts, detection
+from experiments.contacts import detected_contacts, detection, true_contacts
 
 
 def _mask(t, *runs):
@@ -47,3 +47,31 @@ def test_detected_contacts_reads_the_diagnostics_column():
     got = detected_contacts(diag, ["heel", "toe"])
     np.testing.assert_array_equal(got["heel"], [True, False, False])
     np.testing.assert_array_equal(got["toe"], [True, False, True])
+
+
+def test_the_walk_is_scored_with_its_intermittent_contacts(tmp_path, monkeypatch):
+    """``experiments.run walk`` end to end on a tiny clip: the scheduled fixed points are
+    scored only in their frames, and ``estimated`` (the prior's contacts) reports them."""
+    from experiments.run import run_scene
+
+    monkeypatch.setenv("GEOTRACK_CACHE", str(tmp_path / "cache"))
+    res = run_scene(
+        "walk",
+        n_frames=24,
+        width=160,
+        height=120,
+        methods=["constrained", "estimated"],
+        progress=False,
+        figures=False,
+        videos=False,
+    )
+    frames = res.metrics
+    true = true_contacts(res.sequence, ["heel_r"])["heel_r"]
+    assert true.any() and not true.all()  # the right foot lands during the clip
+    held = frames[frames.method == "constrained"]
+    viol = held["site_heel_r_violation_mm"].to_numpy()
+    assert np.isnan(viol[~true]).all() and np.isfinite(viol[true]).all()
+    # the true fixed points hold their sites (measured below 0.01 mm)
+    assert np.nanmax(viol) < 1.0
+    auto = frames[frames.method == "estimated"]
+    assert "diag_contacts" in auto and auto["diag_contacts"].iloc[0]  # contacts at frame 0

@@ -17,15 +17,16 @@ def _heights():
     return z
 
 
-def _run(detector, z, x=None, pulls=None):
-    """Feed positions (and image pulls) frame by frame; the sites in contact per frame."""
+def _run(detector, z, x=None):
+    """Feed positions frame by frame (the frame solved without a held site puts it where
+    it truly is); the sites in contact per frame."""
     x = np.zeros_like(z) if x is None else x
-    pulls = np.zeros_like(z) if pulls is None else pulls
     out = []
     for t in range(len(z)):
+        p = np.array([[x[t], 0.0, z[t]]])
         if t:
-            detector.release(t, {"heel": pulls[t]})
-        detector.update(t, np.array([[x[t], 0.0, z[t]]]))
+            detector.lifted(t, {"heel": p[0]})
+        detector.update(t, p)
         out.append("heel" in detector.in_contact)
     return np.array(out)
 
@@ -34,11 +35,11 @@ def test_touch_down_lift_off_and_touch_down_again():
     z = _heights()
     x = np.where(np.arange(30) >= 10, 0.3, 0.0)  # the foot lands 30 cm further on
     x[10:20] = np.linspace(0.0, 0.3, 10)
-    pulls = np.where(z > 0, 5.0, 0.1)  # the image shows the foot leaving
     d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND))
-    on = _run(d, z, x, pulls)
-    assert on[:10].all() and not on[10:20].any()
-    # back on the ground at frame 20, and still at 21: planted there
+    on = _run(d, z, x)
+    # lifted off at frame 10 (22 mm up: above off_height_m); back on the ground at frame
+    # 20, still moving (0.7 m/s from frame 19), and planted at 21
+    assert on[:10].all() and not on[10:21].any()
     assert on[21:].all()
     np.testing.assert_allclose(d.points["heel"], [0.3, 0.0, 0.0], atol=1e-12)
 
@@ -55,8 +56,8 @@ def test_a_site_just_released_is_not_planted_again_until_it_has_left():
     opt = geotrack.ContactOptions(("heel",), FPS, GROUND)
     d = ContactDetector(opt)
     d.update(0, np.zeros((1, 3)))
-    assert d.release(1, {"heel": 2 * opt.off_pull_px}) == ("heel",)
-    d.update(1, np.array([[0.0, 0.0, 0.005]]))  # still low and slow: stays free
+    assert d.lifted(1, {"heel": np.array([0.0, 0.0, 2 * opt.off_height_m])}) == ("heel",)
+    d.update(1, np.array([[0.0, 0.0, 0.005]]))  # low and slow again: stays free
     assert d.in_contact == ()
     d.update(2, np.array([[0.0, 0.0, 0.05]]))  # seen away: armed again
     d.update(3, np.array([[0.0, 0.0, 0.0501]]))  # high: not down
@@ -75,10 +76,16 @@ def test_without_ground_contact_needs_a_speed_and_not_the_first_frame():
     assert d.in_contact == ("heel",)
 
 
-def test_a_small_image_pull_keeps_the_contact():
-    z = np.zeros(10)
-    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND, off_pull_px=1.0))
-    assert _run(d, z, pulls=np.full(10, 0.9)).all()
+def test_a_site_the_free_solve_keeps_low_stays_held():
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND, off_height_m=0.01))
+    assert _run(d, np.full(10, 0.009)).all()
+    # without a ground: the distance from the fixed point
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, off_height_m=0.01))
+    d.update(0, np.zeros((1, 3)))
+    d.update(1, np.array([[0.001, 0.0, 0.0]]))
+    assert d.in_contact == ("heel",)
+    assert d.lifted(2, {"heel": np.array([0.001, 0.0, 0.009])}) == ()
+    assert d.lifted(3, {"heel": np.array([0.001, 0.0, 0.012])}) == ("heel",)
 
 
 @pytest.mark.parametrize(
