@@ -9,6 +9,7 @@ import contextlib
 import functools
 import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 
@@ -95,6 +96,24 @@ def check_out(*directories) -> None:
 
     for d in directories:
         check_writable(d, create=False)
+
+
+def check_files(*paths) -> None:
+    """:func:`check_out` for the directories of the output files given (None: not asked
+    for)."""
+    check_out(*(Path(p).parent for p in paths if p))
+
+
+def write_rows(path, rows) -> None:
+    """One CSV of ``rows`` (dicts) at ``path`` (None: nothing), written atomically, for the
+    small studies' ``--out``."""
+    if path:
+        import pandas as pd
+
+        from geotrack.io import write_csv
+
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        write_csv(path, pd.DataFrame(rows), float_format="%.6g")
 
 
 @contextlib.contextmanager

@@ -29,15 +29,14 @@ import logging
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 import geotrack
 import sim_scenes
 from experiments import evaluate as E
-from experiments.cli import Parser, check_out, cli_main, positive_int, seed_list
+from experiments.cli import Parser, check_files, cli_main, positive_int, seed_list, write_rows
 from experiments.methods import MethodContext, contact_options
 from experiments.runner import run_method
-from geotrack.io import atomic_path, write_csv
+from geotrack.io import atomic_path
 
 __all__ = [
     "user_context",
@@ -216,9 +215,7 @@ def parser() -> Parser:
 
 def run_all(args) -> int:
     logging.getLogger("geotrack").setLevel(logging.ERROR)  # statuses are in the table
-    for path in (args.out, args.png):
-        if path:
-            check_out(Path(path).parent)
+    check_files(args.out, args.png)
     rows = []
     for seed in args.seeds:
         seq = sim_scenes.render(args.scene, seed=seed, n_frames=args.frames)
@@ -239,9 +236,7 @@ def run_all(args) -> int:
             )
         if args.png and seed == args.seeds[0]:
             _timeline_png(args.png, contacts, f"{args.scene} seed {seed}")
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        write_csv(args.out, pd.DataFrame(rows), float_format="%.6g")
+    write_rows(args.out, rows)
     return 0
 
 

@@ -18,15 +18,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pandas as pd
 from threadpoolctl import threadpool_limits
 
 import geotrack
 import sim_scenes
 from experiments import metrics
-from experiments.cli import Parser, check_out, cli_main, seed_list
+from experiments.cli import Parser, check_files, cli_main, seed_list, write_rows
 from experiments.evaluate import moving_bodies
-from geotrack.io import atomic_path, pose_trajectory, write_csv
+from geotrack.io import atomic_path, pose_trajectory
 
 
 def run(seq, n_cameras: int) -> dict:
@@ -79,9 +78,7 @@ def parser() -> Parser:
 
 def run_all(args) -> int:
     logging.getLogger("geotrack").setLevel(logging.ERROR)  # statuses are in the table
-    for path in (args.out, args.png):
-        if path:
-            check_out(Path(path).parent)
+    check_files(args.out, args.png)
     rows = []
     for seed in args.seeds:
         seq = sim_scenes.render(args.scene, seed=seed, n_cameras=max(args.cameras))
@@ -109,9 +106,7 @@ def run_all(args) -> int:
             Path(args.png).parent.mkdir(parents=True, exist_ok=True)
             with atomic_path(args.png) as tmp:
                 tmp.write_bytes(cv2.imencode(".png", row[..., ::-1])[1].tobytes())
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        write_csv(args.out, pd.DataFrame(rows), float_format="%.6g")
+    write_rows(args.out, rows)
     return 0
 
 
