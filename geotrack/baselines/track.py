@@ -42,6 +42,7 @@ from geotrack.tracker import (
     FrameDiagnostics,
     FrameResult,
     FrameStatus,
+    TrackerOptions,
     TrackResult,
     constraint_distance,
     drive,
@@ -197,6 +198,68 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
 
 
+#: The tracker's correlation thresholds (one rule for every tracker: docs/tracker.md).
+_STATUS = TrackerOptions()
+_REFERENCE_POINTS = 4000  # appearance reference: about this many model pixels of frame 0
+_MIN_BODY_POINTS = 20  # a body's correlation needs this many visible reference points
+
+
+class _Appearance:
+    """What the frame shows where the model says it is: the model's pixels in the first
+    frame (brightness at known surface points) against the current frame at the same
+    surface points, moved by the current pose; the normalised cross-correlation over all
+    visible points and per body (gain and offset free). A track that drifts off its image
+    correlates ~0 with it, so its frames are not OK (the tracker's ``photometric`` and
+    ``part_mismatch`` issues, thresholds of ``TrackerOptions``)."""
+
+    def __init__(self, renderer, q0, gray0, erosion_px: int, tol: float):
+        points, uv, _, _, _ = renderer.visible_points(q0, erosion_px=erosion_px)
+        if len(points) > _REFERENCE_POINTS:
+            keep = np.linspace(0, len(points) - 1, _REFERENCE_POINTS).astype(int)
+            points, uv = points.subset(keep), uv[keep]
+        self.points = points
+        self.values = sample(gray0.astype(np.float32), uv)
+        self.tol = tol
+
+    def correlation(self, renderer, q, gray, geom, depth) -> tuple[float, float, str]:
+        """(ncc, ncc_min, name of the worst body) at pose ``q``; ``geom``, ``depth`` the
+        render at ``q`` (visibility)."""
+        model, camera = renderer.body, renderer.camera
+        vis = _visible(model, camera, q, self.points, geom, depth, self.tol)
+        if vis.sum() < _MIN_BODY_POINTS:
+            return float("nan"), float("nan"), ""
+        pts = self.points.subset(vis)
+        uv = camera.project(pts.world(*model.body_poses(q)))
+        now = sample(gray.astype(np.float32), uv)
+        ref = self.values[vis]
+        scores, weights, names = [], [], []
+        for b in np.unique(pts.body):
+            m = pts.body == b
+            if m.sum() >= _MIN_BODY_POINTS:
+                scores.append(_ncc(ref[m], now[m]))
+                weights.append(m.sum())
+                names.append(model.model.body(int(b)).name)
+        if not scores:
+            return _ncc(ref, now), float("nan"), ""
+        scores = np.array(scores)
+        worst = int(np.nanargmin(scores)) if np.isfinite(scores).any() else 0
+        return float(np.average(scores, weights=weights)), float(scores[worst]), names[worst]
+
+
+def _ncc(a, b) -> float:
+    a, b = a - a.mean(), b - b.mean()
+    d = np.sqrt(np.sum(a * a) * np.sum(b * b))
+    return float(np.sum(a * b) / d) if d > 0 else float("nan")
+
+
+def _appearance_issues(ncc: float, ncc_min: float) -> tuple[str, ...]:
+    if ncc < _STATUS.lost_ncc:
+        return ("photometric",)
+    if ncc_min < _STATUS.degraded_ncc:
+        return ("part_mismatch",)
+    return ()
+
+
 def _accept(model, q_prev, fit, n_points, n_first, options) -> tuple[np.ndarray, tuple]:
     """The frame's pose and issues from a fit (the tracker's issue codes)."""
     if not fit.ok:
@@ -234,6 +297,8 @@ class _FitTracker:
         self.n_first = 0
         self.gray_prev = None
         self._logged: tuple[str, ...] = ()  # the issues last logged
+        self.appearance: _Appearance | None = None
+        self._render_now = None  # (geom, depth) rendered at the current pose, if any
 
     def close(self) -> None:
         if self.renderer is not None:
@@ -255,6 +320,8 @@ class _FitTracker:
         model = self.model
         if self.index == 0:
             self.n_first, flow_seconds = self._first(gray)
+            tol = getattr(self.options, "depth_tolerance_m", _STATUS.depth_tolerance_m)
+            self.appearance = _Appearance(self.renderer, self.q, gray, self.options.erosion_px, tol)
             diag = FlowFrameDiagnostics(
                 0,
                 0.0,
@@ -268,9 +335,16 @@ class _FitTracker:
             q_prev = self.q
             fit, n_points, flow_seconds = self._next(gray)
             self.q, issues = _accept(model, q_prev, fit, n_points, self.n_first, self.options)
+            flow_seconds += self._after(gray, fit, issues)
+            if self._render_now is None:
+                self._render_now = self.renderer.geoms_and_depth(self.q)
+            ncc, ncc_min, worst = self.appearance.correlation(
+                self.renderer, self.q, gray, *self._render_now
+            )
+            self._render_now = None
+            issues = tuple(dict.fromkeys(issues + _appearance_issues(ncc, ncc_min)))
             status = frame_status(issues)
             self._logged = log_status(self.index, status, issues, self._logged)
-            flow_seconds += self._after(gray, fit, issues)
             diag = FlowFrameDiagnostics(
                 fit.iterations,
                 _rms(fit.residuals_px),
@@ -279,6 +353,9 @@ class _FitTracker:
                 status,
                 time.perf_counter() - start,
                 issues=issues,
+                ncc=ncc,
+                ncc_min=ncc_min,
+                ncc_min_body=worst,
                 flow_seconds=flow_seconds,
             )
         self.gray_prev = gray
@@ -320,6 +397,7 @@ class FlowTracker(_FitTracker):
 
     def _after(self, gray, fit, issues) -> float:
         self.view = self._view()
+        self._render_now = self.view[3], self.view[4]  # geom and depth at the new pose
         return 0.0
 
 
@@ -331,7 +409,7 @@ class KLTTracker(_FitTracker):
 
     def _first(self, gray):
         empty = ModelPoints(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
-        self.corners, seconds = _refresh(
+        self.corners, seconds, _ = _refresh(
             _Corners(np.zeros((0, 2), np.float32), empty),
             gray,
             self.q,
@@ -361,7 +439,9 @@ class KLTTracker(_FitTracker):
     def _after(self, gray, fit, issues) -> float:
         if issues in ((), ("few_points",)):
             self.corners.keep(fit.residuals_px <= self.options.outlier_px)
-        self.corners, seconds = _refresh(self.corners, gray, self.q, self.renderer, self.options)
+        self.corners, seconds, self._render_now = _refresh(
+            self.corners, gray, self.q, self.renderer, self.options
+        )
         return seconds
 
 
@@ -447,10 +527,11 @@ def _visible(model, camera, q, points: ModelPoints, geom, depth, tol) -> np.ndar
 
 def _refresh(
     corners: _Corners, gray, q, renderer, options: KLTFitOptions
-) -> tuple[_Corners, float]:
+) -> tuple[_Corners, float, tuple]:
     """Drop occluded corners; detect and attach new ones if too few survive.
 
-    Returns the corners and the seconds spent in corner detection."""
+    Returns the corners, the seconds spent in corner detection and the render at ``q``
+    (geom ids, depth)."""
     model, camera = renderer.body, renderer.camera
     points, uv, _, geom, depth = renderer.visible_points(q, erosion_px=options.erosion_px)
     if len(corners):
@@ -459,7 +540,7 @@ def _refresh(
         )
     klt = options.klt
     if len(corners) >= klt.refresh_fraction * klt.max_features or len(points) == 0:
-        return corners, 0.0
+        return corners, 0.0, (geom, depth)
     start = time.perf_counter()
     index = np.full(geom.shape, -1, int)
     index[uv[:, 1].astype(int), uv[:, 0].astype(int)] = np.arange(len(points))
@@ -467,10 +548,14 @@ def _refresh(
     hit = index[np.rint(new[:, 1]).astype(int), np.rint(new[:, 0]).astype(int)]
     hit = hit[hit >= 0]
     seconds = time.perf_counter() - start
-    return _Corners(
-        np.concatenate([corners.uv, uv[hit].astype(np.float32)]),
-        ModelPoints.concatenate([corners.points, points.subset(hit)]),
-    ), seconds
+    return (
+        _Corners(
+            np.concatenate([corners.uv, uv[hit].astype(np.float32)]),
+            ModelPoints.concatenate([corners.points, points.subset(hit)]),
+        ),
+        seconds,
+        (geom, depth),
+    )
 
 
 BASELINES: dict[str, Callable[..., TrackResult]] = {

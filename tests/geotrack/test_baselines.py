@@ -233,10 +233,19 @@ def test_short_clip_is_tracked(method, bound_mm, arm, arm_camera, arm_clip):
     assert isinstance(result, geotrack.tracker.TrackResult)
     assert result.qpos.shape == qpos.shape
     assert all(isinstance(d, FlowFrameDiagnostics) for d in result.diagnostics)
-    assert all(d.status is FrameStatus.OK for d in result.diagnostics)
     assert all(0 <= d.flow_seconds <= d.seconds for d in result.diagnostics[1:])
     np.testing.assert_array_equal(result.qpos[0], qpos[0])
-    assert _palm_error_mm(arm, result.qpos, qpos).mean() < bound_mm
+    err = _palm_error_mm(arm, result.qpos, qpos)
+    assert err.mean() < bound_mm
+    # The status sees the hand drift (its correlation with the first frame's appearance):
+    # frames tracked within 10 mm stay OK; DIS-medium's frames off by more than 45 mm are
+    # all flagged (measured: OK up to 36 mm, part_mismatch from 41 mm, hand correlation
+    # 0.50 -> -0.06). KLT's drifted hand keeps a correlation of 0.76-0.88 (it is ~10 px
+    # wide here) and is not flagged: a limit of this evidence, not asserted away.
+    status = np.array([d.status is FrameStatus.OK for d in result.diagnostics])
+    assert status[err < 10].all()
+    if method == "dis-medium":
+        assert not status[err > 45].any() and (err > 45).any()
 
 
 def test_constrained_clip_keeps_the_site_on_its_locus(arm, arm_camera, arm_clip):
@@ -282,6 +291,8 @@ def test_door_clip_constraints_hold_the_hand(method, err_mm, violation_mm, door_
     free = BASELINES[method](frames, seq.camera, model, qpos[0])
     held = BASELINES[method](frames, seq.camera, model, qpos[0], constraints=seq.constraints)
     violation = max(d.constraint_distance_m for d in held.diagnostics) * 1000
-    assert held.status.name == "OK"
+    # never lost; DIS-medium's hand, 12-17 mm off, is DEGRADED (part_mismatch: its
+    # correlation with the first frame's appearance), KLT's stays OK
+    assert held.status.name != "LOST"
     assert grip_error_mm(held) < min(err_mm, grip_error_mm(free))
     assert violation < violation_mm
