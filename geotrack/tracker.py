@@ -313,7 +313,15 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "a constrained site starts far (> 5 cm) from its locus at q0",
     ),
+    "constraint_far_at_start": (
+        FrameStatus.DEGRADED,
+        "a scheduled constraint switches on far (> 5 cm) from its tracked site",
+    ),
 }
+
+#: A constrained site this far from its locus when the constraint starts (q0, or the
+#: prediction of the frame its schedule switches it on) is reported, metres.
+FAR_AT_START_M = 0.05
 
 
 @dataclass(frozen=True)
@@ -940,6 +948,7 @@ class Tracker:
             tpls.append(tpl)
             vis.append(v)
             used.append(view.finish(tpl.subset(v)) if not v.all() else tpl)
+        far = self._far_at_start(q_pred)
         fit = self._align(stacks, used, q_pred)
         if self.contacts is not None:
             fit = self._contacts(fit, stacks, used, q_pred)
@@ -951,7 +960,7 @@ class Tracker:
             constraint_distance_m=constraint_distance(self.body, q, self._now),
             status=FrameStatus.OK,
             seconds=0.0,
-            issues=tuple(fit["issues"]),
+            issues=tuple(fit["issues"]) + far,
             ncc=fit["ncc"],
             ncc_min=fit["ncc_min"],
             ncc_min_body=fit["ncc_min_body"],
@@ -990,6 +999,27 @@ class Tracker:
             seconds=time.perf_counter() - start,
         )
         return FrameResult(self.index, q.copy(), diag)
+
+    def _far_at_start(self, q_pred) -> tuple[str, ...]:
+        """``("constraint_far_at_start",)`` (and a warning) when a scheduled constraint
+        switches on in this frame with its site farther than :data:`FAR_AT_START_M` from
+        its locus at the prediction (a foot lost during its swing, then told where it
+        lands: the frame may diverge)."""
+        t = self.index
+        starting = [c for c in self._now if c.active is not None and t > 0 and not c.active[t - 1]]
+        if not starting:
+            return ()
+        dist = constraint_distance(self.body, q_pred, starting)
+        if not dist > FAR_AT_START_M:
+            return ()
+        log.warning(
+            "frame %d: a constraint switches on %.0f mm from its tracked site (%s); the "
+            "frame may diverge",
+            t,
+            1000 * dist,
+            ", ".join(sorted({c.site for c in starting})),
+        )
+        return ("constraint_far_at_start",)
 
     def _set_constraints(self) -> None:
         """This frame's constraints: the scheduled ones active now, and the contacts."""
@@ -1070,7 +1100,7 @@ class Tracker:
             self._set_constraints()
         dist = constraint_distance(self.body, q, self._now)
         issues = ()
-        if self._now and dist > 0.05:
+        if self._now and dist > FAR_AT_START_M:
             issues = ("constraint_far_at_q0",)
             log.warning(
                 "q0: a constrained site is %.0f mm from its locus at the first pose; the "

@@ -141,3 +141,19 @@ def test_trackers_apply_a_constraint_only_in_its_active_frames(which, arm, arm_c
     # (measured: 0.17 m and 0.037 m, the free tracks 0.18 m)
     held_dist = np.array([plane.distance(arm.site_positions(q, ["palm"]))[0] for q in held.qpos])
     assert held_dist[-1] > (0.5 * free_dist[-1] if which == "tracker" else 0.02)
+
+
+def test_a_constraint_switching_on_far_from_its_site_is_reported(arm, arm_camera, arm_clip):
+    frames, qpos = arm_clip
+    t = len(frames)
+    on = np.arange(t) >= t // 2
+    palm = arm.site_positions(qpos[t // 2], ["palm"])[0]
+    near = geotrack.Plane([0.0, 0.0, 1.0], palm[2])
+    far = geotrack.Plane([0.0, 0.0, 1.0], palm[2] + 0.1)  # 10 cm above the palm
+    for plane, expect in ((near, False), (far, True)):
+        cons = (geotrack.SiteConstraint("palm", plane, 1.0, active=on),)
+        res = geotrack.track(frames, arm_camera, arm, qpos[0], constraints=cons)
+        flagged = ["constraint_far_at_start" in d.issues for d in res.diagnostics]
+        assert flagged == [expect and k == t // 2 for k in range(t)]
+        if expect:
+            assert res.diagnostics[t // 2].status is not geotrack.FrameStatus.OK
