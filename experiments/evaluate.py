@@ -85,17 +85,12 @@ def _schedule(cons, t: int):
     ]
 
 
-def _scheduled_normals(t: int) -> np.ndarray:
-    """Normals (t, 3, 3) of an intermittently constrained site: every direction (its loci
-    are fixed points; only those are scored for intermittent constraints)."""
-    return np.tile(np.eye(3), (t, 1, 1))
-
-
 def _scheduled_site(est, true, schedule) -> dict:
     """Per-frame metrics of an intermittently constrained site (results/METRICS.md): the
-    error split, the distance to the locus active in each frame, and the sliding while it
-    is held (the estimated site's motion minus the true one, between consecutive frames
-    of one contact, mm/frame); NaN in the frames where no constraint is active."""
+    error, its split (a fixed point constrains every direction: all of it is normal), the
+    distance to the locus active in each frame, and the sliding while it is held (the
+    estimated site's motion minus the true one, between consecutive frames of one
+    contact, mm/frame); NaN in the frames where no constraint is active."""
     t = len(est)
     on = np.zeros(t, bool)
     violation = np.full(t, np.nan)
@@ -109,17 +104,14 @@ def _scheduled_site(est, true, schedule) -> dict:
         on |= active
         violation[active] = M.constraint_violation_mm(est[active], locus)
         same[1:] |= active[1:] & active[:-1]
-    comp = M.site_error_components_mm(est, true, _scheduled_normals(t))
+    total = np.linalg.norm(est - true, axis=1) * 1e3
     slide = np.full(t, np.nan)
     step = np.linalg.norm(np.diff(est, axis=0) - np.diff(true, axis=0), axis=1) * 1e3
     slide[1:][same[1:]] = step[same[1:]]
-    off = ~on
-    normal, parallel = comp["normal_mm"].copy(), comp["parallel_mm"].copy()
-    normal[off] = parallel[off] = np.nan
     return {
-        "err_mm": comp["total_mm"],
-        "normal_mm": normal,
-        "parallel_mm": parallel,
+        "err_mm": total,
+        "normal_mm": np.where(on, total, np.nan),
+        "parallel_mm": np.where(on, 0.0, np.nan),
         "violation_mm": violation,
         "slide_mm_per_frame": slide,
     }
@@ -143,7 +135,7 @@ class Truth:
     site_body: dict  # site → index (into body_names) of the body carrying it
     loci: dict  # site → list of true loci
     schedules: dict  # site → None (always constrained) or list of (active (T,), locus)
-    normals: dict  # site → (T, k, 3)
+    normals: dict  # site → (T, k, 3); None for an intermittently constrained site
     joints: list  # joint_spec of the tracked joints
     root: int  # body index of the root (the free joint's body; 0 without one)
     root_joint: str | None  # the tracked free joint, None when the root is not tracked
@@ -171,10 +163,7 @@ def truth_of(seq, model) -> Truth:
         loci=loci,
         schedules=schedules,
         normals={
-            s: _normals(loci[s], sites[s])
-            if schedules[s] is None
-            else _scheduled_normals(len(qpos))
-            for s in groups
+            s: None if schedules[s] is not None else _normals(loci[s], sites[s]) for s in groups
         },
         joints=joints,
         root=root,

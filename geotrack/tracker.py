@@ -1208,7 +1208,6 @@ class Tracker:
             inliers=float("nan"),
             texture=float("nan"),
             pull_px=float("nan"),
-            site_pull_px={},
             active_limits=(),
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
@@ -1240,10 +1239,9 @@ class Tracker:
             ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
-        pulls = {}
+        pull = np.nan
         if self._now:
-            pulls = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
-        pull = max(pulls.values()) if pulls else float("nan")
+            pull = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
         return dict(
             sigma_r=[p["sigma_r"] for p in parts],
             residual=residual,
@@ -1255,7 +1253,6 @@ class Tracker:
             ncc_min_body=ncc_min_body,
             mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,
-            site_pull_px=pulls,
         )
 
     def _sensitivity(self, q, M, A, rho, jacp, sigma_r) -> dict:
@@ -1289,27 +1286,25 @@ class Tracker:
             site = float(np.max(bound(jac)))
         return dict(sensitivity=body, site_sensitivity=site)
 
-    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> dict:
-        """Pixels each constrained site would move if the image alone took one more
-        Gauss–Newton step from the final pose (the rows of the last linearisation), the
-        largest in any view: site -> px (NaN when the step cannot be taken)."""
-        sites = list(dict.fromkeys(c.site for c in self._now))
-        nan = dict.fromkeys(sites, float("nan"))
+    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
+        """Pixels a constrained site would move if the image alone took one more
+        Gauss–Newton step from the final pose (the rows of the last linearisation); the
+        largest over the sites and views."""
         if M_pix is None or any(len(A) != len(r) for A, r in zip(A_last, weighted_r, strict=True)):
-            return nan
+            return float("nan")
         g = sum(A.T @ r for A, r in zip(A_last, weighted_r, strict=True))
         try:
             dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M_pix + mu * np.eye(len(g))), g)
         except (np.linalg.LinAlgError, ValueError):
-            return nan
-        p, jac = self.body.site_jacobians(q, sites)
-        pulls = np.zeros(len(sites))
+            return float("nan")
+        p, jac = self.body.site_jacobians(q, list(dict.fromkeys(c.site for c in self._now)))
+        pulls = []
         for cam in self.cameras:
             pc = cam.to_camera(p)
             moved = cam.to_camera(p + jac @ dq)
             du = cam.project_camera(moved) - cam.project_camera(pc)
-            pulls = np.maximum(pulls, np.linalg.norm(du, axis=1))
-        return dict(zip(sites, pulls.tolist(), strict=True))
+            pulls.append(np.max(np.linalg.norm(du, axis=1)))
+        return float(np.max(pulls))
 
 
 def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
