@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.optimize
 
 __all__ = [
@@ -128,16 +129,24 @@ def bounded_solve(M, g, lower=None, upper=None) -> np.ndarray:
     n = len(g)
     if not (np.all(np.isfinite(M)) and np.all(np.isfinite(g))):
         return np.full(n, np.nan)
-    try:
-        factor = scipy.linalg.cho_factor(M, lower=True, check_finite=False)
-        x = scipy.linalg.cho_solve(factor, g, check_finite=False)
-    except np.linalg.LinAlgError:  # not positive definite
+    if n == 0:
+        return np.zeros(0)
+    # LAPACK's Cholesky directly (what scipy.linalg.cho_factor / cho_solve call, without
+    # their checks: this runs at every Gauss–Newton iteration)
+    M = np.asarray(M, float)
+    factor, info = scipy.linalg.lapack.dpotrf(M, lower=1, clean=0)
+    if info != 0:  # not positive definite
         return np.full(n, np.nan)
+    x, info = scipy.linalg.lapack.dpotrs(factor, np.asarray(g, float), lower=1)
+    if info != 0:
+        return np.full(n, np.nan)
+    if lower is None and upper is None:
+        return x
     lo = np.full(n, -np.inf) if lower is None else np.asarray(lower, float)
     hi = np.full(n, np.inf) if upper is None else np.asarray(upper, float)
     if np.all(x >= lo) and np.all(x <= hi):
         return x
-    L = np.tril(factor[0])
+    L = np.tril(factor)
     b = scipy.linalg.solve_triangular(L, g, lower=True)
     res = scipy.optimize.lsq_linear(L.T, b, bounds=(lo, hi), method="bvls")
     return np.clip(res.x, lo, hi)

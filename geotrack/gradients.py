@@ -38,7 +38,7 @@ def brightness(frame: np.ndarray) -> np.ndarray:
     """Grey image (H, W) float32 from (H, W) or (H, W, 3) uint8 (→ [0, 1]) or float (as is)."""
     img = np.asarray(frame)
     scale = 1.0 / 255.0 if img.dtype == np.uint8 else 1.0
-    img = img.astype(np.float32) * np.float32(scale)
+    img = np.multiply(img, np.float32(scale), dtype=np.float32)
     if img.ndim == 3:
         img = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
     return img

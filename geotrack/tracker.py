@@ -824,7 +824,7 @@ class _View:
             valid=valid,
             ncc_b=ncc_b,
             mismatch=valid & (ncc_b < opt.degraded_ncc),
-            sigma_r=1.4826 * float(np.median(np.abs(r[ok]))) if n_used else float("nan"),
+            sigma_r=1.4826 * float(_median(np.abs(r[ok]))) if n_used else float("nan"),
         )
 
 
@@ -1311,11 +1311,22 @@ def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
     """IRLS weights ``min(1, kσ/|r|)`` with σ = 1.4826 · median |r| (robust scale)."""
     if len(r) == 0:
         return np.ones(0)
-    sigma = 1.4826 * np.median(np.abs(r))
+    a = np.abs(r)
+    sigma = 1.4826 * _median(a)
     if sigma <= 0:
         return np.ones(len(r))
-    a = np.abs(r)
     return np.where(a <= k * sigma, 1.0, k * sigma / np.maximum(a, 1e-30))
+
+
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a non-empty 1-D float array (the same value, NaN when it holds a
+    NaN, without the overhead of the general function)."""
+    n = len(a)
+    k = n // 2
+    p = np.partition(a, (k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
+    if np.isnan(p[-1]):
+        return np.float64(np.nan)
+    return p[k] if n % 2 else (p[k - 1] + p[k]) / 2
 
 
 def _fit_gain_offset(e, T, bodies, rho, nbody):

@@ -228,17 +228,25 @@ class ModelRenderer:
                 and self._moving_geom[g.objid]
             ):
                 lut[g.segid + 1] = g.objid
-        rgb = self._rgb[::-1]  # OpenGL rows run bottom-up
+        # Only the box around the model's pixels is converted; the rest is background.
         if scene.ngeom < 255:  # ids fit the red channel
-            geom = lut[rgb[..., 0]]
+            seg = cv2.extractChannel(self._rgb, 0)
+            x, y, w, h = cv2.boundingRect(seg)
         else:
-            seg = rgb.astype(np.int32)
-            segid = seg[..., 0] | (seg[..., 1] << 8) | (seg[..., 2] << 16)
-            geom = lut[np.clip(segid, 0, len(lut) - 1)]
+            rgb = self._rgb.astype(np.int32)
+            seg = np.clip(rgb[..., 0] | (rgb[..., 1] << 8) | (rgb[..., 2] << 16), 0, len(lut) - 1)
+            x, y, w, h = cv2.boundingRect((seg > 0).astype(np.uint8))
+        H = self._rgb.shape[0]
+        geom = np.full((H, self._rgb.shape[1]), -1, np.int32)
         depth = np.full(geom.shape, np.inf, np.float32)
-        valid = geom >= 0
-        z = self._zbuf[::-1][valid].astype(np.float64)
-        depth[valid] = self._depth_d / (z + self._depth_c)
+        if w and h:
+            box = np.s_[H - y - h : H - y, x : x + w]  # OpenGL rows run bottom-up
+            g = lut[seg[y : y + h, x : x + w][::-1]]
+            valid = g >= 0
+            z = self._zbuf[y : y + h, x : x + w][::-1][valid].astype(np.float64)
+            d = np.full(g.shape, np.inf, np.float32)
+            d[valid] = self._depth_d / (z + self._depth_c)
+            geom[box], depth[box] = g, d
         return geom, depth
 
     def visible_points(self, qpos, *, erosion_px: int = 1, stride: int = 1):
@@ -291,12 +299,30 @@ def stride_camera(camera: Camera, stride: int) -> Camera:
 
 
 def eroded_labels(labels: np.ndarray, radius: int) -> np.ndarray:
-    """Pixels (H, W) bool whose (2r+1)² neighbourhood holds one label ≥ 0 only."""
+    """Pixels (H, W) bool whose (2r+1)² neighbourhood holds one label ≥ 0 only.
+
+    Computed in the box around the labelled pixels (outside it nothing is kept), on the
+    labels + 1 as uint8 or uint16 when they fit (every negative label becomes 0, which
+    differs from every label ≥ 0 as each negative one did)."""
     inside = labels >= 0
     if radius <= 0:
         return inside
-    f = labels.astype(np.float32)
+    x, y, w, h = cv2.boundingRect(inside.view(np.uint8))
+    keep = np.zeros(labels.shape, bool)
+    if not (w and h):
+        return keep
+    H, W = labels.shape
+    box = np.s_[
+        max(y - radius, 0) : min(y + h + radius, H), max(x - radius, 0) : min(x + w + radius, W)
+    ]
+    top = labels[box].max()
+    if top < np.iinfo(np.uint16).max:
+        f = (np.maximum(labels[box], -1) + 1).astype(np.uint8 if top < 255 else np.uint16)
+        border = 0.0
+    else:
+        f, border = labels[box].astype(np.float32), -1.0
     kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-    lo = cv2.erode(f, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-1.0)
-    hi = cv2.dilate(f, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=-1.0)
-    return inside & (lo == f) & (hi == f)
+    lo = cv2.erode(f, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=border)
+    hi = cv2.dilate(f, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=border)
+    keep[box] = inside[box] & (lo == f) & (hi == f)
+    return keep
