@@ -17,7 +17,13 @@ import numpy as np
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 
-__all__ = ["gradient_vectors", "pixel_rows", "constraint_rows", "body_segments"]
+__all__ = [
+    "gradient_vectors",
+    "pixel_rows",
+    "pixel_normal_equations",
+    "constraint_rows",
+    "body_segments",
+]
 
 
 def gradient_vectors(camera: Camera, points_cam, ex, ey) -> np.ndarray:
@@ -69,6 +75,51 @@ def pixel_rows(G, R, bodies, points_world, xpos, jacp, jacr, segments=None) -> n
     if order is not None:
         rows[order] = rows.copy()
     return rows
+
+
+def pixel_normal_equations(
+    G, R, bodies, points_world, xpos, jacp, jacr, r, rho, segments=None
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Normal equations ``(AᵀρA, Aᵀρr)`` of the rows ``A`` of :func:`pixel_rows` and
+    ``s² = ‖diag(√ρ) A‖_F²``, without forming A.
+
+    Arguments as for :func:`pixel_rows`, with ``r``, ``rho`` (N,) the right-hand sides and
+    the weights of the rows.
+
+    Notes
+    -----
+    Each row is ``hᵀ K_b`` with ``h = (g, (p − xpos_b) × g)`` (6,) and
+    ``K_b = [jacp_b; jacr_b]`` (6, n_dofs) (see :func:`pixel_rows`), so
+    ``AᵀρA = Σ_b K_bᵀ S_b K_b`` with ``S_b = Σ ρ h hᵀ`` over the body's points (6, 6) and
+    ``Aᵀρr = Σ_b K_bᵀ Σ ρ r h``: per body two products of 6 columns instead of the
+    n_dofs² work per point of ``AᵀρA``; ``s² = tr(AᵀρA)``. Equal to the sums over A up to
+    rounding (about 1e-16 relative).
+    """
+    g = np.asarray(G, dtype=float) @ R
+    bodies = np.asarray(bodies)
+    p = np.asarray(points_world)
+    r, rho = np.asarray(r, dtype=float), np.asarray(rho, dtype=float)
+    n = jacp.shape[2]
+    if segments is None:
+        order = np.argsort(bodies, kind="stable")
+        g, p, bodies, r, rho = g[order], p[order], bodies[order], r[order], rho[order]
+        segments = body_segments(bodies)
+    d = p - xpos[bodies]
+    h = np.empty((len(g), 7))  # (h, r)
+    h[:, :3] = g
+    h[:, 3] = d[:, 1] * g[:, 2] - d[:, 2] * g[:, 1]  # (p − xpos_b) × g, written out
+    h[:, 4] = d[:, 2] * g[:, 0] - d[:, 0] * g[:, 2]
+    h[:, 5] = d[:, 0] * g[:, 1] - d[:, 1] * g[:, 0]
+    h[:, 6] = r
+    hw = h[:, :6] * rho[:, None]
+    S = np.empty((len(segments), 6, 7))  # per body (S_b | Σ ρ r h)
+    for k, (_, lo, hi) in enumerate(segments):
+        S[k] = hw[lo:hi].T @ h[lo:hi]
+    K = np.concatenate([jacp, jacr], axis=1)[[b for b, _, _ in segments]]  # (k, 6, n)
+    Ks = K.reshape(-1, n)
+    M = Ks.T @ (S[:, :, :6] @ K).reshape(-1, n)
+    M = 0.5 * (M + M.T)
+    return M, Ks.T @ S[:, :, 6].reshape(-1), float(np.trace(M))
 
 
 def _is_sorted(a: np.ndarray) -> bool:

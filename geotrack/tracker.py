@@ -50,7 +50,7 @@ from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 from geotrack.contacts import ContactDetector, ContactOptions
 from geotrack.errors import GeoTrackError
-from geotrack.fusion import bounded_solve, normal_equations, stack_constraints
+from geotrack.fusion import bounded_solve, stack_constraints
 from geotrack.gradients import (
     brightness,
     inside,
@@ -60,7 +60,7 @@ from geotrack.gradients import (
     smooth,
     spatial_gradients,
 )
-from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
+from geotrack.rows import constraint_rows, gradient_vectors, pixel_normal_equations, pixel_rows
 from geotrack.surfaces import SiteConstraint, active_constraints
 from geotrack.validation import (
     check_cameras,
@@ -756,8 +756,8 @@ class _View:
         return due & self.body.moving_bodies
 
     # -- rows and evidence ---------------------------------------------------------------
-    def rows(self, stacks, level, pts: ModelPoints, tval, kinematics):
-        """This view's pixel rows of eq. (4) at one iterate: (A, r, rho, e)."""
+    def rows(self, stacks, level, pts: ModelPoints, tval, kinematics) -> _Rows:
+        """This view's pixel rows of eq. (4) at one iterate (:class:`_Rows`)."""
         opt = self.opt
         xpos, xmat, jacp, jacr = kinematics
         bodies = pts.body
@@ -771,7 +771,6 @@ class _View:
         s = sample(stacks[level], np.where(ok[:, None], uv, 0.0))
         e, ex, ey = s[:, 0], s[:, 1], s[:, 2]
         G = gradient_vectors(cam, pc, ex, ey)
-        A = pixel_rows(G, self.camera.R, bodies, pw, xpos, jacp, jacr, pts.segments)
         ref = tval
         if opt.brightness_gain_offset:  # the previous frame's photometric fit
             ref = self.gain[level][bodies] * ref + self.offset[level][bodies]
@@ -779,7 +778,8 @@ class _View:
         rho = ok.astype(float)
         if opt.robust:
             rho[ok] = _huber_weights(r[ok], opt.huber_k)
-        return A, r, rho, e
+        args = (G, self.camera.R, bodies, pw, xpos, jacp, jacr)
+        return _Rows(args, pts.segments, r, rho, e)
 
     def evidence(self, stacks, tpl: _Template, q) -> dict:
         """This view's finest-level evidence at the final pose (combined by the tracker)."""
@@ -828,17 +828,38 @@ class _View:
         )
 
 
-def _combined_normal_equations(blocks) -> tuple[np.ndarray, np.ndarray, float]:
-    """Normal equations ``(Σ AᵀρA, Σ Aᵀρr)`` of every view's pixel block and the scale of
-    the stacked block, ``s = ‖diag(√ρ) [A_1; A_2; …]‖_F = √(Σ s_v²)``; one view: its own."""
-    if len(blocks) == 1:
-        return normal_equations(*blocks[0])
+@dataclass
+class _Rows:
+    """One view's pixel rows at one iterate: the arguments of
+    :func:`geotrack.rows.pixel_rows` (``args``, ``segments``), right-hand sides ``r``,
+    weights ``rho`` and the sampled brightness ``e`` (N,). The normal equations are formed
+    without the (N, n_dofs) matrix (:func:`geotrack.rows.pixel_normal_equations`); the
+    matrix itself, :meth:`matrix`, only for the evidence at the end of a frame."""
+
+    args: tuple
+    segments: list | None
+    r: np.ndarray
+    rho: np.ndarray
+    e: np.ndarray
+
+    def normal_equations(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """``(AᵀρA, Aᵀρr, ‖diag(√ρ) A‖_F²)``."""
+        return pixel_normal_equations(*self.args, self.r, self.rho, self.segments)
+
+    def matrix(self) -> np.ndarray:
+        """The rows A (N, n_dofs)."""
+        return pixel_rows(*self.args, self.segments)
+
+
+def _combined_normal_equations(rows) -> tuple[np.ndarray, np.ndarray, float]:
+    """Normal equations ``(Σ AᵀρA, Σ Aᵀρr)`` of every view's pixel block (:class:`_Rows`)
+    and the scale of the stacked block, ``s = ‖diag(√ρ) [A_1; A_2; …]‖_F = √(Σ s_v²)``
+    (1 when it is 0)."""
     M = g = 0.0
     sq = 0.0
-    for A, r, rho in blocks:
-        M_v, g_v, _ = normal_equations(A, r, rho)
-        M, g = M + M_v, g + g_v
-        sq += float(np.einsum("ij,ij->i", A, A) @ rho) if len(A) else 0.0
+    for block in rows:
+        M_v, g_v, sq_v = block.normal_equations()
+        M, g, sq = M + M_v, g + g_v, sq + sq_v
     return M, g, float(np.sqrt(sq)) if sq > 0 else 1.0
 
 
@@ -1153,8 +1174,7 @@ class Tracker:
                     for view, st, (pts, tval) in zip(views, stacks, chosen, strict=True)
                 ]
                 C, c, w = constraint_rows(body, q, self._now)
-                blocks = [(A, r, rho) for A, r, rho, _ in rows]
-                M_pix, g_pix, scale = _combined_normal_equations(blocks)
+                M_pix, g_pix, scale = _combined_normal_equations(rows)
                 M, g, mu = stack_constraints(M_pix, g_pix, scale, C, c, w, damping=opt.damping)
                 if use_bounds:
                     lo, hi = body.step_bounds(q)
@@ -1172,18 +1192,18 @@ class Tracker:
                 if big < opt.step_tolerance:
                     break
             if opt.brightness_gain_offset:
-                for k, ((_, _, rho, e), (pts, tval)) in enumerate(zip(rows, chosen, strict=True)):
-                    if len(e):
-                        gains[k].append(_fit_gain_offset(e, tval, pts.body, rho, nbody))
+                for k, (block, (pts, tval)) in enumerate(zip(rows, chosen, strict=True)):
+                    if len(block.e):
+                        gains[k].append(_fit_gain_offset(block.e, tval, pts.body, block.rho, nbody))
         if np.max(np.abs(body.difference(q, q_pred)), initial=0.0) > opt.max_frame_motion:
             return self._failed(q_pred, iterations, "diverged")
         for view, fitted in zip(views, gains, strict=True):
             if len(fitted) == self.n_levels:
                 view.gain = [g for g, _ in reversed(fitted)]
                 view.offset = [o for _, o in reversed(fitted)]
-        A_last = [A for A, _, _, _ in rows]
+        A_last = [block.matrix() for block in rows]
         out = self._evidence(stacks, tpls, q, M_pix, mu, A_last)
-        rho_last = [rho for _, _, rho, _ in rows]
+        rho_last = [block.rho for block in rows]
         out.update(self._sensitivity(q, M, A_last, rho_last, jacp, out["sigma_r"]))
         names = [self.body.joint_names[j] for j in self._dof_joints[active]]
         out.update(q=q, iterations=iterations, issues=[], active_limits=tuple(names))
