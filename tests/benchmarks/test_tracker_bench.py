@@ -10,7 +10,7 @@ import pytest
 import geotrack
 from geotrack.fusion import solve_stacked
 from geotrack.gradients import brightness, inside, pyramid, sample, smooth, spatial_gradients
-from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
+from geotrack.rows import constraint_rows, gradient_vectors, pixel_normal_equations, pixel_rows
 from geotrack.visibility import ModelRenderer
 from tests.geotrack.conftest import ARM_Q0, ARM_XML, arm_motion, look_at, render_clip
 
@@ -71,6 +71,23 @@ def test_bench_rows(benchmark, scene, renderer):
 
     A = benchmark(rows)
     assert A.shape == (len(pts), 5)
+
+
+def test_bench_pixel_normal_equations(benchmark, scene, renderer):
+    """The pixel block's normal equations per body, without the rows (per iteration)."""
+    body, camera, frames, _ = scene
+    pts = renderer.visible_points(ARM_Q0, erosion_px=1)[0]
+    pts = pts.subset(np.argsort(pts.body, kind="stable"))
+    stack = _stack(frames[1])[0]
+    xpos, xmat, jacp, jacr = body.body_jacobians(ARM_Q0)
+    pw = pts.world(xpos, xmat)
+    pc = camera.to_camera(pw)
+    s = sample(stack, camera.project_camera(pc))
+    G = gradient_vectors(camera, pc, s[:, 1], s[:, 2])
+    r, rho = s[:, 0] - 0.5, np.ones(len(pts))
+    args = (G, camera.R, pts.body, pw, xpos, jacp, jacr, r, rho, pts.segments)
+    M, g, sq = benchmark(pixel_normal_equations, *args)
+    assert M.shape == (5, 5) and np.all(np.isfinite(g)) and sq > 0
 
 
 def test_bench_solve(benchmark, scene):

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import geotrack
-from geotrack.fusion import pixel_block_scale, solve_stacked
+from geotrack.fusion import normal_equations, pixel_block_scale, solve_stacked
 from geotrack.gradients import level_camera, pyramid, sample, spatial_gradients
-from geotrack.rows import constraint_rows, gradient_vectors, pixel_rows
+from geotrack.rows import constraint_rows, gradient_vectors, pixel_normal_equations, pixel_rows
 from tests.geotrack.conftest import ARM_Q0, look_at
 
 
@@ -73,6 +73,37 @@ def test_pixel_rows_are_derivative_of_brightness_wrt_joints(free_body, cam):
             brightness_at(free_body.integrate(q, e)) - brightness_at(free_body.integrate(q, -e))
         ) / (2 * eps)
         np.testing.assert_allclose(A[:, k], fd, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize("sort", [True, False])
+def test_pixel_normal_equations_match_the_rows(free_body, sort):
+    # AᵀρA, Aᵀρr and the block scale per body equal the sums over the rows A (sorted by
+    # body as the tracker keeps them, or not), to rounding
+    from tests.geotrack.test_body_model import _free_q0
+
+    q = _free_q0(free_body)
+    rng = np.random.default_rng(1234)
+    n = 200
+    bodies = rng.integers(1, free_body.model.nbody, n)
+    if sort:
+        bodies = np.sort(bodies)
+    xpos, xmat, jacp, jacr = free_body.body_jacobians(q)
+    pw = xpos[bodies] + rng.normal(scale=0.05, size=(n, 3))
+    G = rng.normal(size=(n, 3))
+    R = look_at([0.1, -2.2, 0.6], [0.1, -0.2, 0.6], 160, 120).R
+    r, rho = rng.normal(size=n), rng.uniform(0, 1, n)
+    rho[:20] = 0.0
+    A = pixel_rows(G, R, bodies, pw, xpos, jacp, jacr)
+    M_ref, g_ref, s_ref = normal_equations(A, r, rho)
+    M, g, sq = pixel_normal_equations(G, R, bodies, pw, xpos, jacp, jacr, r, rho)
+    np.testing.assert_allclose(M, M_ref, rtol=0, atol=1e-12 * np.abs(M_ref).max())
+    np.testing.assert_allclose(g, g_ref, rtol=0, atol=1e-12 * np.abs(g_ref).max())
+    assert np.sqrt(sq) == pytest.approx(s_ref, rel=1e-12)
+    assert np.array_equal(M, M.T)
+    M0, g0, sq0 = pixel_normal_equations(
+        G[:0], R, bodies[:0], pw[:0], xpos, jacp, jacr, r[:0], rho[:0]
+    )
+    assert not M0.any() and not g0.any() and sq0 == 0.0 and M0.shape == M.shape
 
 
 def _loci(p):

@@ -48,6 +48,31 @@ def test_erosion_removes_boundary_pixels():
     assert np.array_equal(eroded_labels(labels, 0), labels >= 0)
 
 
+def _eroded_reference(labels, radius):
+    """Pixels whose (2r+1)² neighbourhood (outside the image: no label) is its own label ≥ 0."""
+    H, W = labels.shape
+    pad = np.pad(labels, radius, constant_values=-1)
+    keep = labels >= 0
+    for dv in range(2 * radius + 1):
+        for du in range(2 * radius + 1):
+            keep &= pad[dv : dv + H, du : du + W] == labels
+    return keep
+
+
+@pytest.mark.parametrize("top", [3, 300, 70000])
+def test_erosion_matches_the_neighbourhood_rule(top):
+    # random label images at the image border, labels beyond uint8 / uint16 and other
+    # negative labels than -1: the box and the small integer types change nothing
+    rng = np.random.default_rng(1234)
+    for _ in range(60):
+        h, w = rng.integers(1, 30, 2)
+        labels = rng.integers(-3, top, (h, w)).astype(np.int32)
+        labels[rng.random((h, w)) < 0.5] = -1
+        for radius in (1, 2):
+            assert np.array_equal(eroded_labels(labels, radius), _eroded_reference(labels, radius))
+    assert not eroded_labels(-np.ones((5, 4), np.int32), 1).any()
+
+
 def test_gl_context_failure_names_the_backends(arm, arm_camera, monkeypatch):
     import mujoco
 
