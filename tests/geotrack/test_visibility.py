@@ -84,3 +84,20 @@ def test_gl_context_failure_names_the_backends(arm, arm_camera, monkeypatch):
     with pytest.raises(RuntimeError, match="off-screen OpenGL context.*libosmesa6"):
         ModelRenderer(arm, arm_camera)
     assert int(arm.model.vis.quality.offsamples) == offsamples  # the model is left as it was
+
+
+def test_closing_one_renderer_leaves_another_intact(arm, arm_camera):
+    # Each renderer has its own GL context: freeing one while the other's is current must
+    # not touch the other's buffers (both contexts number their objects alike).
+    first = ModelRenderer(arm, arm_camera)
+    second = ModelRenderer(arm, arm_camera)
+    try:
+        geom, depth = second.geoms_and_depth(ARM_Q0)
+        first.close()
+        geom_after, depth_after = second.geoms_and_depth(ARM_Q0)
+    finally:
+        first.close()
+        second.close()
+    assert (geom >= 0).sum() > 800
+    np.testing.assert_array_equal(geom_after, geom)
+    np.testing.assert_array_equal(depth_after, depth)
