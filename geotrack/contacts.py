@@ -74,6 +74,12 @@ class ContactOptions:
     arm_speed_m_s: float = 0.3
     arm_height_m: float = 0.03
     weight: float = 1.0
+    test_speed_m_s: float | None = None
+    test_height_m: float | None = None
+    on_residual_ratio: float = 1.0
+    off_residual_ratio: float | None = None
+    retest_released: bool = False
+    below_gate: bool = False
 
     def __post_init__(self):
         sites = (self.sites,) if isinstance(self.sites, str) else tuple(self.sites)
@@ -120,6 +126,8 @@ class ContactDetector:
         self.points: dict[str, np.ndarray] = {}  # site -> fixed point, while in contact
         self.armed = dict.fromkeys(self.sites, True)
         self._last: np.ndarray | None = None  # site positions (k, 3) in the previous frame
+        #: armed free sites within the test gate after :meth:`update`: site -> ground point
+        self.candidates: dict[str, np.ndarray] = {}
 
     @property
     def in_contact(self) -> tuple[str, ...]:
@@ -165,19 +173,33 @@ class ContactDetector:
         if o.ground is not None:
             height = o.ground.signed_distance(positions)
         down = []
+        self.candidates = {}
         for k, s in enumerate(self.sites):
             if s in self.points:
                 continue
+            p = positions[k]
+            if o.ground is not None:
+                p = p - height[k] * o.ground.normal  # onto the ground
             if not self.armed[s]:
                 if height[k] > o.arm_height_m or speed[k] > o.arm_speed_m_s:
                     self.armed[s] = True
+                elif (
+                    o.retest_released
+                    and speed[k] <= o.on_speed_m_s
+                    and abs(height[k]) <= o.on_height_m
+                ):
+                    self.candidates[s] = p
                 continue
-            if speed[k] <= o.on_speed_m_s and height[k] <= o.on_height_m:
-                p = positions[k]
-                if o.ground is not None:
-                    p = p - height[k] * o.ground.normal  # onto the ground
+            low = abs(height[k]) if o.below_gate else height[k]
+            if speed[k] <= o.on_speed_m_s and low <= o.on_height_m:
                 self.points[s] = p
                 down.append(s)
                 log.info("frame %d: %s touches down (%.0f mm high)", index, s, 1e3 * height[k])
+            elif (
+                o.test_speed_m_s is not None
+                and speed[k] <= o.test_speed_m_s
+                and (abs(height[k]) if o.below_gate else height[k]) <= o.test_height_m
+            ):
+                self.candidates[s] = p
         self._last = positions
         return tuple(down)

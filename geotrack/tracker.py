@@ -819,6 +819,7 @@ class _View:
             rho=rho,
             n_used=n_used,
             sq=float(np.sum(r**2)),
+            sq_b=np.bincount(b, weights=r**2, minlength=nbody),
             grad=np.hypot(s[ok, 1], s[ok, 2]),
             sw=sw,
             valid=valid,
@@ -1029,38 +1030,83 @@ class Tracker:
 
     def _contacts(self, fit: dict, stacks, tpls, q_pred) -> dict:
         """Lift-offs (solved without a body's contacts, the image lifts it off the ground:
-        release them), then touch-downs at the final pose (solve again with them)."""
+        release them), then touch-downs at the final pose (solve again with them), then
+        the touch-down hypotheses (solved with them, kept if the image agrees)."""
         if fit["issues"]:  # a failed solve says nothing about the contacts
             return fit
         gains = [(list(v.gain), list(v.offset)) for v in self.views]
-        kept = gains  # the gains of the solve that stands
+        det = self.contacts
+        o = det.opt
 
         def again():
-            for view, (g, o) in zip(self.views, gains, strict=True):
-                view.gain, view.offset = list(g), list(o)
+            for view, (g, o_) in zip(self.views, gains, strict=True):
+                view.gain, view.offset = list(g), list(o_)
             self._set_constraints()
-            return self._align(stacks, tpls, q_pred)
+            out = self._align(stacks, tpls, q_pred)
+            out["gains"] = [(list(v.gain), list(v.offset)) for v in self.views]
+            return out
 
-        det = self.contacts
+        def use(f):
+            for view, (g, o_) in zip(self.views, f["gains"], strict=True):
+                view.gain, view.offset = list(g), list(o_)
+            return f
+
+        fit["gains"] = [(list(v.gain), list(v.offset)) for v in self.views]
+        site_body = self.body.model.site_bodyid
         held = det.in_contact
-        bodies = self.body.model.site_bodyid[self.body.site_ids(held)] if held else []
+        bodies = site_body[self.body.site_ids(held)] if held else []
         for b in dict.fromkeys(int(x) for x in bodies):  # each body in contact: a foot
             mine = [s for s, x in zip(held, bodies, strict=True) if int(x) == b]
             saved = {s: det.points.pop(s) for s in mine}
             free = again()  # the frame without this body's contacts
             det.points.update(saved)
             pos = self.body.site_positions(free["q"], mine)
-            if not free["issues"] and det.lifted(self.index, dict(zip(mine, pos, strict=True))):
+            ratio = np.nan if free["issues"] else self._leg_residual(fit, b) / self._leg_residual(free, b)
+            log.debug("frame %d: body %d held/free leg residual %.4f", self.index, b, ratio)
+            for s_, p_ in zip(mine, pos, strict=True):
+                log.debug("frame %d: free %s %r held %r", self.index, s_, p_.tolist(), saved[s_].tolist())
+            image_agrees = o.off_residual_ratio is None or ratio > o.off_residual_ratio
+            if (
+                not free["issues"]
+                and image_agrees
+                and det.lifted(self.index, dict(zip(mine, pos, strict=True)))
+            ):
                 fit = again() if set(det.in_contact) & set(mine) else free
-                kept = [(list(v.gain), list(v.offset)) for v in self.views]
-            else:  # the solve before stands, with its brightness gains
-                for view, (g, o) in zip(self.views, kept, strict=True):
-                    view.gain, view.offset = list(g), list(o)
+        use(fit)
         self._set_constraints()
-        sites = det.sites
-        if det.update(self.index, self.body.site_positions(fit["q"], sites)):
+        if det.update(self.index, self.body.site_positions(fit["q"], det.sites)):
             fit = again()
+        cand = det.candidates
+        if cand:
+            cb = site_body[self.body.site_ids(list(cand))]
+            for b in dict.fromkeys(int(x) for x in cb):
+                mine = {s: p for (s, p), x in zip(cand.items(), cb, strict=True) if int(x) == b}
+                det.points.update(mine)
+                hyp = again()
+                ratio = np.nan if hyp["issues"] else self._leg_residual(hyp, b) / self._leg_residual(fit, b)
+                log.debug("frame %d: body %d hypothesis/free leg residual %.4f", self.index, b, ratio)
+                if not hyp["issues"] and ratio <= o.on_residual_ratio:
+                    fit = hyp
+                    for s in mine:
+                        log.info("frame %d: %s touches down (image test, %.4f)", self.index, s, ratio)
+                else:
+                    for s in mine:
+                        del det.points[s]
+            use(fit)
+            self._set_constraints()
         return fit
+
+    def _leg_residual(self, fit: dict, body: int) -> float:
+        """RMS image residual over the points of ``body`` and its ancestors below the root
+        body (a foot, its shank and thigh)."""
+        parent = self.body.model.body_parentid
+        chain = []
+        b = body
+        while b != 0 and parent[b] != 0:
+            chain.append(b)
+            b = int(parent[b])
+        n = float(np.sum(fit["body_n"][chain]))
+        return float(np.sqrt(np.sum(fit["body_sq"][chain]) / n)) if n > 0 else float("nan")
 
     def _push(self, q) -> None:
         self._history = [*self._history[-1:], np.array(q)]
@@ -1245,6 +1291,8 @@ class Tracker:
         return dict(
             sigma_r=[p["sigma_r"] for p in parts],
             residual=residual,
+            body_sq=sum(p["sq_b"] for p in parts),
+            body_n=sum(p["sw"] for p in parts),
             n_used=n_used,
             inliers=inliers,
             texture=texture,
