@@ -9,6 +9,17 @@ time:
   (with a known ``ground`` plane) whose height above the ground is at most
   ``on_height_m`` is in contact from this frame on. It is fixed where the contact began:
   its tracked position, dropped onto the ground plane when there is one.
+- **touch-down, the image test**: a free, armed site that passes a looser gate
+  (``test_speed_m_s``, ``test_height_m``) but not the one above — the tracked foot
+  reaches its stance a little high or a little fast — is tried: the frame is solved with
+  it (and the other such sites of its body) fixed on the ground below its tracked
+  position, and the contact is kept when the image residual of the foot's leg (the RMS
+  over the points of its body and of its ancestors below the root: foot, shank, thigh)
+  is at most ``on_residual_ratio`` times that of the frame without it. A site released
+  by the lift-off test that stays slow and low (within ``on_speed_m_s`` and
+  ``on_height_m``) is tried the same way, so that a lift-off the free solve invented
+  (it moves a planted foot by 5-40 mm) is undone when the image prefers the contact.
+  This costs one more solve per candidate foot and frame.
 - **lift-off**: in every frame the tracker also solves the frame without the contacts of
   each body in contact (a foot's heel and toe together); when that solution puts one of
   them more than ``off_height_m`` above the ground (without a ground: that far from its
@@ -16,10 +27,13 @@ time:
   without it kept. This costs one more solve per body in contact per frame. (A cheaper
   cue, the one-step image pull of ``FrameDiagnostics.image_pull_px``, did not separate
   stance from lift-off on the walk scene's dev seeds: 0.3-1.1 px in stance, 0.6-1.7 px in
-  the frames after lift-off.)
-- **re-arming**: a released site may touch down again only after it has been seen away
-  from the ground (higher than ``arm_height_m``, or faster than ``arm_speed_m_s``), so
-  a foot that just lifted is not planted again at once.
+  the frames after lift-off. Nor did the leg's residual with and without the contacts:
+  its ratio was 1.0-2.4 at the lift-offs found inside true stances and 1.0-4.1 at the
+  true ones, seeds 0-1.)
+- **re-arming**: a released site may touch down by the thresholds again only after it
+  has been seen away from the ground (higher than ``arm_height_m``, or faster than
+  ``arm_speed_m_s``), so a foot that just lifted is not planted again at once; until
+  then only the image test can plant it.
 
 Speeds are in metres per second, from consecutive tracked frames and ``fps``.
 Every decision is in each frame's diagnostics (``contacts``, the sites in contact) and
@@ -63,6 +77,13 @@ class ContactOptions:
         A released site may touch down again once seen faster / higher than this.
     weight : float
         Weight ``w_i`` (eq. 9) of each contact's fixed point.
+    test_speed_m_s, test_height_m : float
+        The image test's gate: an armed site at most this fast and this high (but not
+        within the touch-down thresholds) is tried; ``test_speed_m_s=None``: no image
+        test (the thresholds alone decide, and a released site waits to be re-armed).
+    on_residual_ratio : float
+        The image test keeps a contact when the leg's residual with it is at most this
+        times the residual without it.
     """
 
     sites: tuple
@@ -74,12 +95,9 @@ class ContactOptions:
     arm_speed_m_s: float = 0.3
     arm_height_m: float = 0.03
     weight: float = 1.0
-    test_speed_m_s: float | None = None
-    test_height_m: float | None = None
-    on_residual_ratio: float = 1.0
-    off_residual_ratio: float | None = None
-    retest_released: bool = False
-    below_gate: bool = False
+    test_speed_m_s: float | None = 0.3
+    test_height_m: float = 0.04
+    on_residual_ratio: float = 1.03
 
     def __post_init__(self):
         sites = (self.sites,) if isinstance(self.sites, str) else tuple(self.sites)
@@ -108,6 +126,20 @@ class ContactOptions:
                     f"ContactOptions.{name} must be a number >= the touch-down threshold "
                     f"({low:g}) for the hysteresis to work; got {v!r}"
                 )
+        if self.test_speed_m_s is not None:
+            for name, low in (
+                ("test_speed_m_s", self.on_speed_m_s),
+                ("test_height_m", self.on_height_m),
+            ):
+                v = getattr(self, name)
+                if isinstance(v, bool) or not (isinstance(v, int | float) and v >= low):
+                    raise GeoTrackError(
+                        f"ContactOptions.{name} must be a number >= the touch-down threshold "
+                        f"({low:g}), or test_speed_m_s=None for no image test; got {v!r}"
+                    )
+            v = self.on_residual_ratio
+            if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
+                raise GeoTrackError(f"ContactOptions.on_residual_ratio must be > 0; got {v!r}")
         # the weight is checked as any constraint's
         SiteConstraint(sites[0], FixedPoint(np.zeros(3)), self.weight)
 
@@ -160,7 +192,8 @@ class ContactDetector:
 
     def update(self, index: int, positions: np.ndarray) -> tuple[str, ...]:
         """Positions (k, 3) of :attr:`sites` at this frame's final pose: touch-downs and
-        re-arming. Returns the sites that touched down (fixed from this frame on)."""
+        re-arming. Returns the sites that touched down (fixed from this frame on); the
+        sites for the image test are left in :attr:`candidates` (site -> ground point)."""
         o = self.opt
         positions = np.asarray(positions, dtype=float)
         if self._last is None:
@@ -184,21 +217,20 @@ class ContactDetector:
                 if height[k] > o.arm_height_m or speed[k] > o.arm_speed_m_s:
                     self.armed[s] = True
                 elif (
-                    o.retest_released
+                    o.test_speed_m_s is not None
                     and speed[k] <= o.on_speed_m_s
                     and abs(height[k]) <= o.on_height_m
                 ):
                     self.candidates[s] = p
                 continue
-            low = abs(height[k]) if o.below_gate else height[k]
-            if speed[k] <= o.on_speed_m_s and low <= o.on_height_m:
+            if speed[k] <= o.on_speed_m_s and height[k] <= o.on_height_m:
                 self.points[s] = p
                 down.append(s)
                 log.info("frame %d: %s touches down (%.0f mm high)", index, s, 1e3 * height[k])
             elif (
                 o.test_speed_m_s is not None
                 and speed[k] <= o.test_speed_m_s
-                and (abs(height[k]) if o.below_gate else height[k]) <= o.test_height_m
+                and height[k] <= o.test_height_m
             ):
                 self.candidates[s] = p
         self._last = positions

@@ -1061,34 +1061,31 @@ class Tracker:
             free = again()  # the frame without this body's contacts
             det.points.update(saved)
             pos = self.body.site_positions(free["q"], mine)
-            ratio = np.nan if free["issues"] else self._leg_residual(fit, b) / self._leg_residual(free, b)
-            log.debug("frame %d: body %d held/free leg residual %.4f", self.index, b, ratio)
-            for s_, p_ in zip(mine, pos, strict=True):
-                log.debug("frame %d: free %s %r held %r", self.index, s_, p_.tolist(), saved[s_].tolist())
-            image_agrees = o.off_residual_ratio is None or ratio > o.off_residual_ratio
-            if (
-                not free["issues"]
-                and image_agrees
-                and det.lifted(self.index, dict(zip(mine, pos, strict=True)))
-            ):
+            if not free["issues"] and det.lifted(self.index, dict(zip(mine, pos, strict=True))):
                 fit = again() if set(det.in_contact) & set(mine) else free
         use(fit)
         self._set_constraints()
         if det.update(self.index, self.body.site_positions(fit["q"], det.sites)):
             fit = again()
-        cand = det.candidates
+        cand = det.candidates  # slow, not low enough: the image decides, one body at a time
         if cand:
             cb = site_body[self.body.site_ids(list(cand))]
             for b in dict.fromkeys(int(x) for x in cb):
                 mine = {s: p for (s, p), x in zip(cand.items(), cb, strict=True) if int(x) == b}
                 det.points.update(mine)
-                hyp = again()
-                ratio = np.nan if hyp["issues"] else self._leg_residual(hyp, b) / self._leg_residual(fit, b)
-                log.debug("frame %d: body %d hypothesis/free leg residual %.4f", self.index, b, ratio)
-                if not hyp["issues"] and ratio <= o.on_residual_ratio:
+                hyp = again()  # the frame with them fixed on the ground below
+                ratio = float("nan")
+                if not hyp["issues"]:
+                    ratio = self._leg_residual(hyp, b) / self._leg_residual(fit, b)
+                log.debug(
+                    "frame %d: body %d with/without contact residual %.4f", self.index, b, ratio
+                )
+                if ratio <= o.on_residual_ratio:
                     fit = hyp
                     for s in mine:
-                        log.info("frame %d: %s touches down (image test, %.4f)", self.index, s, ratio)
+                        log.info(
+                            "frame %d: %s touches down (image test %.3f)", self.index, s, ratio
+                        )
                 else:
                     for s in mine:
                         del det.points[s]

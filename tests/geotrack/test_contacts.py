@@ -88,6 +88,62 @@ def test_a_site_the_free_solve_keeps_low_stays_held():
     assert d.lifted(3, {"heel": np.array([0.001, 0.0, 0.012])}) == ("heel",)
 
 
+def test_a_slow_site_a_little_high_is_left_to_the_image_test():
+    opt = geotrack.ContactOptions(("heel",), FPS, GROUND)  # gate: 0.3 m/s, 4 cm
+    d = ContactDetector(opt)
+    d.update(0, np.array([[0.1, 0.2, 0.03]]))  # 30 mm: above on_height_m, within the gate
+    assert d.in_contact == ()
+    np.testing.assert_allclose(d.candidates["heel"], [0.1, 0.2, 0.0])  # below it
+    d.update(1, np.array([[0.1, 0.2, 0.05]]))  # 50 mm: out of the gate
+    assert d.candidates == {}
+    d.update(2, np.array([[0.1, 0.2, 0.035]]))  # 15 mm in a frame: 0.45 m/s, too fast
+    assert d.candidates == {}
+    d.update(3, np.array([[0.1, 0.2, 0.034]]))
+    assert set(d.candidates) == {"heel"} and d.in_contact == ()
+    off = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND, test_speed_m_s=None))
+    off.update(0, np.array([[0.1, 0.2, 0.03]]))
+    assert off.candidates == {} and off.in_contact == ()
+
+
+def test_a_released_site_that_stays_low_is_left_to_the_image_test():
+    opt = geotrack.ContactOptions(("heel",), FPS, GROUND)
+    d = ContactDetector(opt)
+    d.update(0, np.zeros((1, 3)))
+    d.lifted(1, {"heel": np.array([0.0, 0.0, 0.012])})  # released
+    d.update(1, np.array([[0.0, 0.0, 0.004]]))  # low and slow (0.12 m/s): not re-armed
+    assert d.in_contact == () and not d.armed["heel"] and set(d.candidates) == {"heel"}
+    d.update(2, np.array([[0.0, 0.0, 0.0045]]))
+    assert set(d.candidates) == {"heel"}
+    d.update(3, np.array([[0.0, 0.0, 0.009]]))  # 0.135 m/s, 9 mm: still tried
+    assert set(d.candidates) == {"heel"}
+    d.update(4, np.array([[0.0, 0.0, 0.0155]]))  # 0.195 m/s: too fast to be tried
+    assert d.candidates == {} and not d.armed["heel"]
+
+
+@pytest.mark.parametrize("ratio, held", [(1.03, False), (1e9, True)])
+def test_the_image_test_refuses_a_contact_the_image_contradicts(
+    ratio, held, arm, arm_camera, arm_clip
+):
+    """A "ground" 3 cm below the palm at the first pose: every frame the palm is tried
+    (a gate wide open), fixed on that ground. Pulled 3 cm from where the image shows it,
+    the arm's residual grows (measured: 1.4-16 times): refused at the default ratio,
+    kept when any ratio is accepted."""
+    frames, qpos = arm_clip
+    z0 = arm.site_positions(qpos[0], ["palm"])[0][2]
+    opt = geotrack.ContactOptions(
+        ("palm",),
+        30.0,
+        geotrack.Plane([0.0, 0.0, 1.0], z0 - 0.03),
+        test_speed_m_s=100.0,
+        test_height_m=10.0,
+        on_residual_ratio=ratio,
+    )
+    res = geotrack.track(frames, arm_camera, arm, qpos[0], contacts=opt)
+    on = np.array([d.contacts == ("palm",) for d in res.diagnostics])
+    assert not on[0]  # 3 cm high at the first pose: no contact by the thresholds
+    assert on[1:].any() == held
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -97,6 +153,9 @@ def test_a_site_the_free_solve_keeps_low_stays_held():
         (dict(ground="floor"), "Plane or None"),
         (dict(on_height_m=0.05), "arm_height_m must be a number >= the touch-down"),
         (dict(weight=0.0), "weight"),
+        (dict(test_height_m=0.01), "test_height_m must be a number >= the touch-down"),
+        (dict(test_speed_m_s=0.1), "test_speed_m_s must be a number >= the touch-down"),
+        (dict(on_residual_ratio=0.0), "on_residual_ratio must be > 0"),
     ],
 )
 def test_bad_options_say_what_is_wrong(kwargs, match):
