@@ -75,3 +75,33 @@ def test_the_walk_is_scored_with_its_intermittent_contacts(tmp_path, monkeypatch
     assert np.nanmax(viol) < 1.0
     auto = frames[frames.method == "estimated"]
     assert "diag_contacts" in auto and auto["diag_contacts"].iloc[0]  # contacts at frame 0
+
+
+@pytest.mark.slow
+def test_the_image_test_finds_more_of_the_walks_stances():
+    """Regression bar, walk seed 1, first 90 frames (dev seed; 640x480, 60 fps): the
+    automatic contacts with the image test against the thresholds alone. Measured: recall
+    0.783 against 0.681, precision 0.952 against 0.933, MPJPE 11.3 against 11.5 mm; bars
+    with a margin of about 0.04 in recall and precision and 15 % in MPJPE."""
+    import geotrack
+    import sim_scenes
+    from experiments import methods as M
+    from experiments.contacts import always_on
+    from experiments.runner import run_method
+
+    seq = sim_scenes.render("walk", seed=1, n_frames=90)
+    model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+    sites = [c.site for c in always_on(seq, model)]
+    true = true_contacts(seq, sites)
+    orig = M.contact_options
+    got = {}
+    for name, changes in (("thresholds", {"test_speed_m_s": None}), ("image", {})):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(M, "contact_options", lambda ctx, c=changes, **kw: orig(ctx, **c, **kw))
+            r = run_method(seq, "estimated", model=model, progress=False)
+        d = detection(true, detected_contacts(r.output.diagnostics, sites))
+        got[name] = (d["recall"], d["precision"], r.summary["mpjpe_mm"])
+    recall, precision, mpjpe = got["image"]
+    assert recall >= 0.74 and recall > got["thresholds"][0]
+    assert precision >= 0.91
+    assert mpjpe <= 13.0
