@@ -327,6 +327,9 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     paper sec. 4.2 — while its centre, radius and height are estimated). A "point" prior
     (planted feet) is no estimate: its sites are fixed where ``q0`` puts them, in every run.
 
+    Several cameras: ``ctx.frames`` and ``ctx.camera`` (tuples, one per view) go to
+    estimate_surface and to the final track as they are; every run uses all views.
+
     The estimation is estimate_surface's default (``EstimateOptions()``: the joint
     estimation of the poses and the surface, the surface chosen by the photometric residual
     of its constrained run), with its constraint weight — one that leaves the image evidence
@@ -455,6 +458,7 @@ register(
         "(section 3, from a gradient-only start)",
         _estimated,
         reads=PRIOR,
+        views=True,
     )
 )
 register(

@@ -39,8 +39,12 @@ Uncertainty: the normal matrix of the shared block (the Schur complement) gives 
 surface parameters' covariance, ``SurfaceEstimate.covariance`` (white-residual assumption:
 a lower bound, see :mod:`geotrack.joint_estimate`).
 
-Nothing here reads ground truth: the inputs are the frames, the camera, the body model, the
-first pose and the constraint's family (and any known direction).
+Several cameras: ``frames`` a list of synchronised clips and ``camera`` a list of cameras,
+one per clip, as :func:`geotrack.track` takes them; every run and the image terms use all
+views (docs/section3.md, "Several cameras").
+
+Nothing here reads ground truth: the inputs are the frames, the camera(s), the body model,
+the first pose and the constraint's family (and any known direction).
 """
 
 from __future__ import annotations
@@ -380,6 +384,27 @@ def _key_points(key_poses, model, sites) -> np.ndarray:
     return _trajectory(poses, model, sites)
 
 
+def _views(frames, camera):
+    """``(frames, camera)`` as the tracker takes them. One camera (not a list): unchanged.
+    Several: a list of synchronised clips, one array per camera, and the list of cameras;
+    a count, size, type or length that does not match is a one-line error before any
+    tracking (every clip is tracked many times, so streams are refused)."""
+    if not isinstance(camera, list | tuple):
+        return frames, camera
+    from geotrack.validation import check_cameras, view_frames
+
+    cameras = check_cameras(camera)
+    view_frames(frames, cameras)  # the tracker's checks: count, sizes, types, lengths
+    n = len(cameras)
+    for k, clip in enumerate(frames):
+        if not isinstance(clip, np.ndarray | list | tuple):
+            raise GeoTrackError(
+                f"camera {k} of {n}: frames must be an array of shape (T, H, W, 3) (it is "
+                f"tracked many times); got {type(clip).__name__}"
+            )
+    return [np.asarray(clip) for clip in frames], list(cameras)
+
+
 def _trajectory(qpos, model, sites) -> np.ndarray:
     """Site positions of every frame, stacked: ((T * k), 3), metres, world frame."""
     return np.concatenate([model.site_positions(model.check_qpos(q), sites) for q in qpos])
@@ -422,7 +447,13 @@ def estimate_surface(
     ----------
     frames : ndarray of shape (T, H, W, 3), uint8
         The video, as for :func:`geotrack.track` (an array: it is tracked many times).
-    camera : Camera
+        With several cameras: a list of such arrays, one per camera, synchronised, all of
+        T frames.
+    camera : Camera, or a list of Cameras
+        With a list, one camera per clip of ``frames`` in the same order, all in the
+        model's world frame: every tracking run stacks all views' pixel rows (as
+        :func:`geotrack.track` does), and so do the image terms of the joint problem
+        (:func:`geotrack.joint_estimate.image_information`). One Camera: as before.
     model : BodyModel
     q0 : ndarray of shape (nq,)
         Pose in the first frame.
@@ -458,7 +489,8 @@ def estimate_surface(
     Raises
     ------
     GeoTrackError
-        Bad arguments, or ``key_poses`` that do not determine a surface of the family.
+        Bad arguments (clips and cameras that do not match as :func:`geotrack.track`
+        requires), or ``key_poses`` that do not determine a surface of the family.
     """
     from geotrack import track  # the tracker module imports this package's __init__
 
@@ -499,6 +531,7 @@ def _estimate(
     opt = EstimateOptions() if options is None else options
     if not isinstance(opt, EstimateOptions):
         raise GeoTrackError(f"options must be EstimateOptions; got {type(opt).__name__}")
+    frames, camera = _views(frames, camera)
     sites = _sites(site, model)
     d = _direction(family, direction)
     fit_points = _fitter(family, d, opt.loss, opt.f_scale)
@@ -650,9 +683,10 @@ def _terms_at(ctx: _Context, chart, x, result):
     from geotrack.tracker import FrameStatus
 
     opt, topt = ctx.options, ctx.tracker_options
-    frames = np.asarray(ctx.frames)
+    several = isinstance(ctx.camera, list | tuple)
+    frames = ctx.frames if several else np.asarray(ctx.frames)  # clips were checked
     info = image_information(frames, ctx.camera, ctx.model, result.qpos, topt)
-    anchor = math.inf if math.isinf(opt.anchor) else opt.anchor * max(1, len(frames) - 1)
+    anchor = math.inf if math.isinf(opt.anchor) else opt.anchor * max(1, len(result.qpos) - 1)
     return joint_terms(
         chart, x, ctx.model, ctx.q0, result, ctx.sites, info, opt.weight,
         anchor=anchor, damping=topt.damping,

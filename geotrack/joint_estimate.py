@@ -210,7 +210,7 @@ def chart_for(surface, family: str, direction=None) -> Chart:
 
 
 # -- the image side: normalised pixel normal matrices ---------------------------------------
-def image_information(frames, camera: Camera, model: BodyModel, qpos, options) -> np.ndarray:
+def image_information(frames, camera, model: BodyModel, qpos, options) -> np.ndarray:
     """Normalised pixel normal matrices ``AᵀA / ‖A‖²_F`` (T, n_dofs, n_dofs) of the eq. (4)
     rows of each frame at the pose ``qpos[t]``.
 
@@ -221,8 +221,34 @@ def image_information(frames, camera: Camera, model: BodyModel, qpos, options) -
     with unit robust weights. Divided by the Frobenius norm of the pixel block, as the
     tracker scales its constraint rows, so ``M`` and ``w² CᵀC`` share units. Frames where
     the model covers no pixel get a zero matrix.
+
+    Several cameras (``camera`` a sequence of Cameras, ``frames`` one clip per camera): the
+    views' rows are stacked as in the tracker's solve, ``M = Σ_v A_vᵀA_v / Σ_v ‖A_v‖²_F``.
     """
-    frames = np.asarray(frames)
+    if isinstance(camera, Camera):
+        views = [(np.asarray(frames), camera)]
+    else:
+        cameras = tuple(camera)
+        if not isinstance(frames, list | tuple) or len(frames) != len(cameras):
+            got = f"{len(frames)} clips" if isinstance(frames, list | tuple) else "one array"
+            raise GeoTrackError(
+                f"with {len(cameras)} cameras frames must be a list of {len(cameras)} clips, "
+                f"one per camera; got {got}"
+            )
+        views = [(np.asarray(f), c) for f, c in zip(frames, cameras, strict=True)]
+    out = None
+    for clip, cam in views:
+        M = _pixel_normals(clip, cam, model, qpos, options)
+        out = M if out is None else out + M
+    for t in range(len(out)):
+        tr = np.trace(out[t])
+        if tr > 0:
+            out[t] = out[t] / tr
+    return out
+
+
+def _pixel_normals(frames, camera: Camera, model: BodyModel, qpos, options) -> np.ndarray:
+    """``AᵀA`` (T, n_dofs, n_dofs) of one camera's eq. (4) rows (:func:`image_information`)."""
     n = model.n_dofs
     out = np.zeros((len(qpos), n, n))
     renderer = ModelRenderer(model, camera)
@@ -255,10 +281,7 @@ def image_information(frames, camera: Camera, model: BodyModel, qpos, options) -
             G = gradient_vectors(camera, pc, s[:, 0], s[:, 1])
             xpos, _, jacp, jacr = model.body_jacobians(q)
             A = pixel_rows(G, camera.R, b, pw, xpos, jacp, jacr)
-            M = A.T @ A
-            tr = np.trace(M)
-            if tr > 0:
-                out[t] = M / tr
+            out[t] = A.T @ A
     finally:
         renderer.close()
     return out
