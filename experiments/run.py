@@ -22,7 +22,7 @@ half-written file.
 
 ``--cameras N`` (2 to 4; single runs and the benchmark) renders N cameras and tracks all
 their views with the methods that take several (``Method.views``: gradient, constrained,
-paper-gradient, paper-constrained); naming another method is an error, and without
+paper-gradient, paper-constrained, estimated); naming another method is an error, and without
 ``--methods`` the others are left out with a note on stderr. Scoring, figures and videos
 use the first camera. The default output directories get ``_cameras<N>``
 (``results/ski_cameras2``, ``results/benchmark_cameras2``) so that the one-camera results

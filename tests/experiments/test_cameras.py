@@ -2,7 +2,8 @@
 several views track all of them, the others are refused, one camera is unchanged.
 
 Tiny renders (ski, 4 frames, 160x120, 2 cameras) in a cache of this module's own; only
-gradient and constrained are run by the commands (measured: the module takes 23 s).
+gradient and constrained are run by the commands, every multi-view method (estimated too)
+once by itself.
 """
 
 import json
@@ -116,7 +117,7 @@ def test_views_methods_run_without_the_truth(name, two_views, sealed):  # noqa: 
         constraints=tuple(seq.constraints)
         if "constraints" in method.reads
         else _Unreadable("the true constraints", log),
-        prior=_Unreadable("the prior", log),
+        prior=tuple(seq.prior) if "prior" in method.reads else _Unreadable("the prior", log),
     )
     out = method.fn(ctx)
     assert log == [] and sealed == []
@@ -150,8 +151,8 @@ def test_a_one_camera_method_is_refused_in_one_line(cache, tmp_path, capsys, two
     assert not out.exists()
     assert run.main(["ablate", "noise", "ski", "--cameras", "2"]) == 1
     assert "ablations track one camera" in capsys.readouterr().err
-    with pytest.raises(GeoTrackError, match="estimated track one camera only"):
-        evaluate_sequence(two_views, methods=["gradient", "estimated"], progress=False)
+    with pytest.raises(GeoTrackError, match="dis-medium track one camera only"):
+        evaluate_sequence(two_views, methods=["gradient", "dis-medium"], progress=False)
 
 
 def test_without_methods_the_one_camera_ones_are_left_out_with_a_note(capsys):
@@ -160,7 +161,8 @@ def test_without_methods_the_one_camera_ones_are_left_out_with_a_note(capsys):
     assert chosen == [m.name for m in registry.METHODS.values() if m.views]
     assert {"gradient", "constrained"} <= set(chosen) and "klt" not in chosen
     err = capsys.readouterr().err
-    assert "leaving out" in err and "klt" in err and "estimated" in err
+    assert "leaving out" in err and "klt" in err and "dis-medium" in err
+    assert "estimated" in chosen  # section 3 estimates with every view
     assert run._check(run.parser().parse_args(["ski"])) is None  # one camera: all methods
     assert run.main(["ski", "--cameras", "5"]) == 1
 

@@ -433,6 +433,77 @@ def test_joint_estimation_end_to_end_door_circle(arm):
     assert err < 0.0006
 
 
+def _two_views(arm, n_frames):
+    """The palm circle of :func:`_palm_on_circle` from the front (``arm_camera``) and from
+    the side, 160x120: ((front, side) clips, (cameras), qpos)."""
+    front = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], 160, 120)
+    side = look_at([1.1, 0.3, 0.35], [0.3, 0.1, 0.0], 160, 120)
+    qpos = _palm_on_circle(n_frames)
+    return [render_clip(arm, c, qpos) for c in (front, side)], [front, side], qpos
+
+
+@pytest.mark.slow
+def test_joint_estimation_with_two_cameras(arm):
+    """Every run tracks both views, and the image terms see both: the side camera observes
+    the front one's depth, so the circle is determined far better (its std)."""
+    clips, cameras, qpos = _two_views(arm, 12)
+    truth = _palms(arm, qpos)
+    radius = np.hypot(*truth[0, :2])
+    est = estimate_surface(
+        clips, cameras, arm, qpos[0], site="palm", family="circle", direction=(0, 0, 1)
+    )
+    assert est.status is EstimateStatus.CONVERGED
+    # the chosen run is the two-camera track with its surface at the estimation weight
+    cons = [geotrack.SiteConstraint("palm", s, 0.3) for s in (est.surface.a, est.surface.b)]
+    direct = geotrack.track(clips, cameras, arm, qpos[0], constraints=cons)
+    np.testing.assert_array_equal(est.track.qpos, direct.qpos)
+    cyl, plane = est.surface.a, est.surface.b
+    # Measured 2026-12-16 (12 frames, 160x120, a 29° arc): hinge axis 2.2 mm off, radius
+    # 1.5 mm long, palm error 1.4 mm; one camera (the front one): 3.6 / 1.6 / 2.1 mm.
+    # Bars: measured + 2 mm; height to round-off (the anchor).
+    np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
+    assert np.hypot(*cyl.point[:2]) < 0.0042
+    assert abs(cyl.radius - radius) < 0.0035
+    assert abs(plane.offset - truth[0, 2]) < 1e-9
+    err = np.linalg.norm(_palms(arm, est.track.qpos) - truth, axis=1).mean()
+    assert err < 0.0034
+    # Measured std: centre 1.5 / 2.9 mm, radius 3.2 mm; one camera 14 / 27 / 30 mm.
+    # Bar: a third of one camera's.
+    std = est.std
+    assert std["radius"] < 0.01 and std["center_2"] < 0.009
+
+
+def test_several_cameras_need_matching_clips_in_one_line(arm, arm_camera, monkeypatch):
+    calls = []
+    monkeypatch.setattr(geotrack, "track", lambda *a, **k: calls.append(a))
+    side = look_at([1.1, 0.3, 0.35], [0.3, 0.1, 0.0], 160, 120)
+    clip = np.zeros((5, 120, 160, 3), np.uint8)
+
+    def estimate(frames, camera):
+        return estimate_surface(frames, camera, arm, ARM_Q0, site="palm", family="circle",
+                                direction=(0, 0, 1))  # fmt: skip
+
+    cases = {
+        "with 2 cameras frames must be a list of 2 clips, one per camera in the cameras' "
+        "order; got 1 clips": ([clip], [arm_camera, side]),
+        "with 2 cameras frames must be a list of 2 clips.*got ndarray": (clip, [arm_camera, side]),
+        r"different numbers of frames \(5, 4\)": ([clip, clip[:4]], [arm_camera, side]),
+        "camera 1 of 2: frames are 80x60": (
+            [clip, clip[:, :60, :80]], [arm_camera, side]
+        ),
+        "camera 1 of 2: frames must be an array.*tracked many times.*generator": (
+            [clip, (f for f in clip)], [arm_camera, side]
+        ),
+        "camera must be a geotrack.Camera or a non-empty list": ([], []),
+        "camera 1 of 2: camera must be a geotrack.Camera": ([clip, clip], [arm_camera, "cam"]),
+    }  # fmt: skip
+    for pattern, (frames, camera) in cases.items():
+        with pytest.raises(GeoTrackError, match=pattern) as info:
+            estimate(frames, camera)
+        assert "\n" not in str(info.value)
+    assert calls == []  # every one before any tracking
+
+
 def test_options_are_checked():
     with pytest.raises(GeoTrackError, match="method must be one of joint, alternation"):
         EstimateOptions(method="em")

@@ -12,14 +12,18 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from geotrack import Curve, Cylinder, Plane, Sphere
+import geotrack
+from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
 from geotrack.joint_estimate import (
+    _pixel_normals,
     anchor_projection,
     chart_for,
+    image_information,
     joint_terms,
     newton_length,
     solve_joint,
 )
+from tests.geotrack.conftest import ARM_Q0, look_at, render_clip
 
 
 class PointModel:
@@ -178,3 +182,27 @@ def test_outer_iteration_finds_the_profile_minimum():
     assert abs(best.surface.offset - d_star) < 1e-5
     assert why.startswith("converged") and len(evals) < 30
     assert evals[0].accepted and best.accepted
+
+
+def test_image_information_stacks_the_views_rows(arm, arm_camera):
+    """Several cameras: M = Σ_v A_vᵀA_v / Σ_v ‖A_v‖²_F, as the tracker stacks the views."""
+    side = look_at([1.1, 0.3, 0.35], [0.3, 0.1, 0.0], 160, 120)
+    qpos = np.stack([ARM_Q0, ARM_Q0 + 0.05])
+    front, right = render_clip(arm, arm_camera, qpos), render_clip(arm, side, qpos)
+    opts = geotrack.TrackerOptions()
+    one = image_information(front, arm_camera, arm, qpos, opts)
+    two = image_information([front, right], [arm_camera, side], arm, qpos, opts)
+    raw = _pixel_normals(front, arm_camera, arm, qpos, opts) + _pixel_normals(
+        right, side, arm, qpos, opts
+    )
+    for t in range(len(qpos)):
+        np.testing.assert_allclose(two[t], raw[t] / np.trace(raw[t]), rtol=1e-12)
+        assert np.trace(one[t]) == pytest.approx(1) and np.trace(two[t]) == pytest.approx(1)
+    # the side view adds what the front one hardly sees: the rank-deficient directions of
+    # one view are better conditioned with two
+    assert np.linalg.cond(two[0]) < np.linalg.cond(one[0])
+    # one view given twice is that view
+    twice = image_information((front, front), (arm_camera, arm_camera), arm, qpos, opts)
+    np.testing.assert_allclose(twice, one, rtol=1e-12, atol=1e-15)
+    with pytest.raises(GeoTrackError, match="with 2 cameras frames must be a list of 2 clips"):
+        image_information([front], [arm_camera, side], arm, qpos, opts)
