@@ -458,7 +458,7 @@ def test_joint_estimation_with_two_cameras(arm):
     direct = geotrack.track(clips, cameras, arm, qpos[0], constraints=cons)
     np.testing.assert_array_equal(est.track.qpos, direct.qpos)
     cyl, plane = est.surface.a, est.surface.b
-    # Measured 2026-12-16 (12 frames, 160x120, a 29° arc): hinge axis 2.2 mm off, radius
+    # Measured 2026-12-15 (12 frames, 160x120, a 29° arc): hinge axis 2.2 mm off, radius
     # 1.5 mm long, palm error 1.4 mm; one camera (the front one): 3.6 / 1.6 / 2.1 mm.
     # Bars: measured + 2 mm; height to round-off (the anchor).
     np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
