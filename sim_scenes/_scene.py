@@ -74,6 +74,10 @@ class Motion:
         The subject's vertical axis, about which the extra cameras of
         ``render(n_cameras=N)`` are placed (ski: the slope normal, so that every camera
         stays as high above the snow as the first).
+    view_azimuths_deg : tuple of 4 floats
+        Azimuths of the cameras 1..4 of ``render(n_cameras=N)`` about ``up`` through the
+        first camera's target (the first is 0); a scene with walls puts them where they see
+        the subject (the door: :data:`sim_scenes.door.VIEW_AZIMUTHS_DEG`).
     """
 
     scene_xml: str
@@ -86,6 +90,7 @@ class Motion:
     env_qpos: dict = field(default_factory=dict)
     prior: tuple = ()
     up: tuple = (0.0, 0.0, 1.0)
+    view_azimuths_deg: tuple = (0.0, 90.0, -90.0, 180.0)
 
 
 def noise_length(camera: Camera, qpos, texture_px: float) -> float:
@@ -152,11 +157,9 @@ def first_valid(scene: str, seed: int, attempts: int, draw, make):
     )
 
 
-#: Azimuths (degrees, about ``Motion.up`` through the first camera's target) of the
-#: cameras of a render with N cameras: the scene's own first, then one on each side, then
-#: one opposite.
-VIEW_AZIMUTHS_DEG = (0.0, 90.0, -90.0, 180.0)
-MAX_CAMERAS = len(VIEW_AZIMUTHS_DEG)
+#: Most cameras of a render: the scene's own, then (by default, ``Motion.view_azimuths_deg``)
+#: one on each side and one opposite.
+MAX_CAMERAS = 4
 
 
 def _rotation(axis, angle_deg: float) -> np.ndarray:
@@ -172,7 +175,7 @@ def extra_cameras(motion: Motion, n_cameras: int, *, margin: float = 1.08) -> tu
 
     Camera k sits at the first camera's distance from its target (the point of its
     optical axis nearest the body's mean position over the clip), rotated about
-    ``motion.up`` through the target by :data:`VIEW_AZIMUTHS_DEG` [k], with level image
+    ``motion.up`` through the target by ``motion.view_azimuths_deg[k]``, with level image
     rows (world z up). Like the scenes' own cameras it is aimed at the centre of the
     body's angular extent over the clip and its field of view is fitted to that extent
     (``margin`` around it), since the subject's path looks wider from the side."""
@@ -184,7 +187,7 @@ def extra_cameras(motion: Motion, n_cameras: int, *, margin: float = 1.08) -> tu
     w, h = cam0.width, cam0.height
     out = []
     for k in range(1, n_cameras):
-        eye = target + _rotation(motion.up, VIEW_AZIMUTHS_DEG[k]) @ (eye0 - target)
+        eye = target + _rotation(motion.up, motion.view_azimuths_deg[k]) @ (eye0 - target)
         out.append(_render.frame_spheres(eye, target, pts, rad, width=w, height=h, margin=margin))
     return tuple(out)
 

@@ -112,6 +112,13 @@ TRACKED_JOINTS = _SPINE + _ARM
 # The planted feet's contact points (body.xml): fixed in door-full. sole_* lies on the
 # heel-toe line, so it would add no row the two do not already give.
 FOOT_SITES = ("heel_l", "toe_l", "heel_r", "toe_r")
+#: Azimuths of the cameras of ``render("door", n_cameras=N)`` (``Motion.view_azimuths_deg``).
+#: The wall stands on one side of the person: the default +90° camera looks at its back
+#: (seed 0: no pixel of the person) and the tracker's model does not know the wall. So the
+#: second camera turns 45° toward the wall side, where it sees the arm and the handle, the
+#: third 90° to the other side, the fourth 45° to that side (frames checked by eye on seeds
+#: 0 and 7).
+VIEW_AZIMUTHS_DEG = (0.0, 45.0, -90.0, -45.0)
 
 # Door geometry (metres): panel 0.6 x 0.04 x 2.0 with a 1 cm gap at the hinge; the knob
 # centre sits 8 cm in from the free edge and 6 cm in front of the person-side face.
@@ -490,6 +497,7 @@ def build(*, n_frames: int, width: int, height: int, fps: float, seed: int) -> M
         camera=camera,
         constraints=constraints(p),
         tracked_joints=TRACKED_JOINTS,
+        view_azimuths_deg=VIEW_AZIMUTHS_DEG,
         params={
             "door": asdict(p),
             "attempt": attempt,

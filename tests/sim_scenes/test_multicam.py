@@ -66,3 +66,37 @@ def test_noise_draws_each_view_and_keeps_view_0(ski_views):
 def test_n_cameras_is_checked(n):
     with pytest.raises(GeoTrackError, match="n_cameras must be"):
         sim_scenes.render("ski", n_frames=2, width=32, height=24, n_cameras=n)
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_door_cameras_see_the_person_past_the_wall(scene_cache, seed):
+    # The wall beside the door hid the person from the default +90° camera (the tracker's
+    # model does not know the wall); no door camera's line of sight to the person's pelvis
+    # and head, and the first two cameras' to the gripping hand, passes through a wall, at
+    # the first and the last frame (a ray from the camera centre hits no static geom first;
+    # the door leaf, which moves, is left out of the rays).
+    import mujoco
+
+    seq = sim_scenes.render("door", seed=seed, n_frames=100, width=160, height=120, n_cameras=4)
+    scene = mujoco.MjModel.from_xml_string(seq.scene_xml)
+    person = mujoco.MjModel.from_xml_string(seq.body_xml)
+    data = mujoco.MjData(scene)
+    leaf = int(scene.jnt_bodyid[scene.joint("door_hinge").id])  # the door leaf's body
+    for t in (0, len(seq.qpos) - 1):
+        for j in range(person.njnt):  # the body's pose, joint by joint, into the scene
+            a, n = person.jnt_qposadr[j], {0: 7, 1: 4}.get(int(person.jnt_type[j]), 1)
+            b = scene.joint(person.joint(j).name).qposadr[0]
+            data.qpos[b : b + n] = seq.qpos[t][a : a + n]
+        mujoco.mj_kinematics(scene, data)
+        for k, cam in enumerate(seq.cameras):
+            for name in ("pelvis", "head", "hand_r") if k < 2 else ("pelvis", "head"):
+                vec = data.xpos[scene.body(name).id] - cam.center
+                geom = np.array([-1], np.int32)
+                mujoco.mj_ray(
+                    scene, data, cam.center, vec / np.linalg.norm(vec), None, 1, leaf, geom
+                )
+                hit = scene.geom_bodyid[geom[0]]
+                assert geom[0] >= 0 and scene.body_weldid[hit] != 0, (
+                    f"seed {seed}, frame {t}, camera {k}: the ray to {name} hits "
+                    f"{scene.body(hit).name}"
+                )
