@@ -317,6 +317,10 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "a scheduled constraint switches on far (> 5 cm) from its tracked site",
     ),
+    "unverified": (
+        FrameStatus.DEGRADED,
+        "too few reference points are in view to check the pose against the image",
+    ),
 }
 
 #: A constrained site this far from its locus when the constraint starts (q0, or the
@@ -445,6 +449,8 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
     ``no_texture``                ``texture < min_texture``
     ``photometric``               ``ncc < lost_ncc``
     ``part_mismatch``             otherwise ``ncc_min < degraded_ncc``
+    ``unverified``                ``ncc`` is NaN: no body has enough textured reference
+                                  points in view to be compared with the image
     ``constraint_unsatisfied``    ``constraint_distance_m > constraint_tolerance_m``
     ``limit_vs_constraint``       that, while a joint limit is active
     ``constraint_conflict``       ``image_pull_px > conflict_px``
@@ -452,8 +458,8 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
                                   ``site_sensitivity_m > max_site_sensitivity_m``
     ============================  =========================================================
 
-    NaN evidence (nothing measured) raises no issue of its own; a frame that failed is
-    LOST by its solver event.
+    Other NaN evidence (nothing measured) raises no issue of its own; a frame that failed
+    is LOST by its solver event.
     """
     o = options
     issues = list(d.issues)
@@ -467,6 +473,8 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
         issues.append("photometric")
     elif d.ncc_min < o.degraded_ncc:
         issues.append("part_mismatch")
+    elif math.isnan(d.ncc):
+        issues.append("unverified")  # a wrong answer must not say OK for want of evidence
     if d.constraint_distance_m > o.constraint_tolerance_m:
         issues.append("constraint_unsatisfied")
         if d.active_limits:

@@ -23,6 +23,7 @@ Neither tracker reads ground truth beyond the first pose.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -257,6 +258,8 @@ def _appearance_issues(ncc: float, ncc_min: float) -> tuple[str, ...]:
         return ("photometric",)
     if ncc_min < _STATUS.degraded_ncc:
         return ("part_mismatch",)
+    if math.isnan(ncc):  # too few first-frame points in view: nothing to check against
+        return ("unverified",)
     return ()
 
 

@@ -296,3 +296,16 @@ def test_door_clip_constraints_hold_the_hand(method, err_mm, violation_mm, door_
     assert held.status.name != "LOST"
     assert grip_error_mm(held) < min(err_mm, grip_error_mm(free))
     assert violation < violation_mm
+
+
+def test_a_baseline_frame_without_evidence_is_not_ok():
+    # Fewer than 20 first-frame reference points in view (the body turned away): the
+    # appearance check has nothing to compare, and the frame says so instead of OK.
+    from geotrack.baselines.track import _appearance_issues
+    from geotrack.tracker import frame_status
+
+    assert _appearance_issues(0.9, 0.8) == ()
+    assert _appearance_issues(float("nan"), float("nan")) == ("unverified",)
+    assert frame_status(("unverified",)) is FrameStatus.DEGRADED
+    assert _appearance_issues(0.2, float("nan")) == ("photometric",)
+    assert _appearance_issues(0.9, 0.3) == ("part_mismatch",)

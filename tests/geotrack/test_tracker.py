@@ -287,3 +287,30 @@ def test_a_joint_on_its_limit_does_not_pull_a_fixed_point_off():
     # each update. Bounds: 0.1 mm (the issue's target) and a factor 5 between the two.
     assert err[True].max() < 0.1
     assert err[False].max() > 5 * err[True].max()
+
+
+def test_a_frame_without_evidence_is_not_ok():
+    # No body with enough textured reference points in view: the correlation is NaN and
+    # the pose cannot be checked against the image, so the frame must not say OK.
+    from geotrack.tracker import FrameDiagnostics, FrameStatus, frame_issues, frame_status
+
+    def diag(ncc, ncc_min):
+        return FrameDiagnostics(
+            iterations=5,
+            residual=0.01,
+            n_points=500,
+            constraint_distance_m=float("nan"),
+            status=FrameStatus.OK,
+            seconds=0.0,
+            ncc=ncc,
+            ncc_min=ncc_min,
+            visible_fraction=0.9,
+            texture=1.0,
+        )
+
+    opt = geotrack.TrackerOptions()
+    assert frame_issues(diag(0.95, 0.9), opt) == ()
+    issues = frame_issues(diag(float("nan"), float("nan")), opt)
+    assert issues == ("unverified",)
+    assert frame_status(issues) is FrameStatus.DEGRADED
+    assert frame_issues(diag(0.3, float("nan")), opt) == ("photometric",)
