@@ -16,6 +16,7 @@ from geotrack.errors import GeoTrackError
 __all__ = [
     "BODY_XML_PATH",
     "BODY_NAMES",
+    "FOOT_SITES",
     "NOISE_LENGTH_PER_REPEAT",
     "load_body",
     "body_xml",
@@ -44,6 +45,10 @@ BODY_NAMES = (
     "shank_r",
     "foot_r",
 )
+
+#: The heel and toe sites of both soles (body.xml), the feet's contact points in the
+#: scenes where feet are planted (door-full, lift, walk).
+FOOT_SITES = ("heel_l", "toe_l", "heel_r", "toe_r")
 
 # Image correlation length (half-width at autocorrelation 0.5) of the body's noise texture
 # is ~0.045 m / texrepeat: measured on the 64-texel textures of body.xml rendered at

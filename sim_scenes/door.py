@@ -111,7 +111,7 @@ _ARM = (
 TRACKED_JOINTS = _SPINE + _ARM
 # The planted feet's contact points (body.xml): fixed in door-full. sole_* lies on the
 # heel-toe line, so it would add no row the two do not already give.
-FOOT_SITES = ("heel_l", "toe_l", "heel_r", "toe_r")
+FOOT_SITES = body.FOOT_SITES
 #: Azimuths of the cameras of ``render("door", n_cameras=N)`` (``Motion.view_azimuths_deg``).
 #: The wall stands on one side of the person: the default +90° camera looks at its back
 #: (seed 0: no pixel of the person) and the tracker's model does not know the wall. So the

@@ -87,7 +87,7 @@ XML_PATH = Path(__file__).with_name("lift.xml")
 DEFAULTS = {"n_frames": 100, "width": 640, "height": 480, "fps": 30.0}
 MAX_FRAMES = 300
 
-FOOT_SITES = ("heel_l", "toe_l", "heel_r", "toe_r")
+FOOT_SITES = body.FOOT_SITES
 GRIP_SITES = ("grip_l", "grip_r")
 HANDLE_SITES = ("handle_l", "handle_r")  # of lift.xml's box, where the grips are put
 LIFT_JOINT = "box_lift"

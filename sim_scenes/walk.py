@@ -86,7 +86,7 @@ XML_PATH = Path(__file__).with_name("walk.xml")
 DEFAULTS = {"n_frames": 240, "width": 640, "height": 480, "fps": 60.0}
 MAX_FRAMES = 600  # the footsteps and the camera fit are planned for <= 10 s
 
-FOOT_SITES = ("heel_l", "toe_l", "heel_r", "toe_r")
+FOOT_SITES = body.FOOT_SITES
 _SIDES = ("l", "r")
 _LEFT = {"l": 1.0, "r": -1.0}  # the side's sign along the walker's left axis
 
