@@ -1063,24 +1063,21 @@ class Tracker:
         the touch-down hypotheses (solved with them, kept if the image agrees)."""
         if fit["issues"]:  # a failed solve says nothing about the contacts
             return fit
-        gains = [(list(v.gain), list(v.offset)) for v in self.views]
+        gains = self._gains()  # every solve of this frame starts from the same gains
         det = self.contacts
         o = det.opt
 
         def again():
-            for view, (g, o_) in zip(self.views, gains, strict=True):
-                view.gain, view.offset = list(g), list(o_)
+            self._set_gains(gains)
             self._set_constraints()
             out = self._align(stacks, tpls, q_pred)
-            out["gains"] = [(list(v.gain), list(v.offset)) for v in self.views]
+            out["gains"] = self._gains()
             return out
 
-        def use(f):
-            for view, (g, o_) in zip(self.views, f["gains"], strict=True):
-                view.gain, view.offset = list(g), list(o_)
-            return f
+        def use(f):  # the solve that stands, with the gains it fitted
+            self._set_gains(f["gains"])
 
-        fit["gains"] = [(list(v.gain), list(v.offset)) for v in self.views]
+        fit["gains"] = self._gains()
         site_body = self.body.model.site_bodyid
         held = det.in_contact
         bodies = site_body[self.body.site_ids(held)] if held else []
@@ -1104,8 +1101,9 @@ class Tracker:
                 det.points.update(mine)
                 hyp = again()  # the frame with them fixed on the ground below
                 ratio = float("nan")
-                if not hyp["issues"]:
-                    ratio = self._leg_residual(hyp, b) / self._leg_residual(fit, b)
+                without = self._leg_residual(fit, b)
+                if not hyp["issues"] and without > 0:
+                    ratio = self._leg_residual(hyp, b) / without
                 log.debug(
                     "frame %d: body %d with/without contact residual %.4f", self.index, b, ratio
                 )
@@ -1121,6 +1119,14 @@ class Tracker:
             use(fit)
             self._set_constraints()
         return fit
+
+    def _gains(self) -> list:
+        """Every view's brightness gains and offsets (copies), per level."""
+        return [(list(v.gain), list(v.offset)) for v in self.views]
+
+    def _set_gains(self, gains) -> None:
+        for view, (g, o) in zip(self.views, gains, strict=True):
+            view.gain, view.offset = list(g), list(o)
 
     def _leg_residual(self, fit: dict, body: int) -> float:
         """RMS image residual over the points of ``body`` and its ancestors below the root
