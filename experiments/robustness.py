@@ -15,7 +15,10 @@ Outputs in the output directory (``results/ablations/`` by default):
 - ``robustness_<scene>_frames.csv.gz``: frame, status, site and MPJPE error of every frame
   of every run (regenerated, not committed);
 - ``robustness_<scene>_detector.csv`` / ``.md``: the loss detector's confusion table from
-  those frames (also ``robustness_all_detector.*`` over every scene of the command).
+  those frames (also ``robustness_all_detector.*`` over every scene of the command);
+- ``robustness_<scene>_detector_sweep.csv`` / ``.png``: the same frames re-scored with other
+  bounds of ``weakly_determined`` (:func:`detector_sweep`), the trade-off a user makes when
+  setting ``TrackerOptions.max_sensitivity_m``.
 
 The loss detector: a frame is *bad* when its constrained-site error exceeds
 :data:`BAD_SITE_MM` or its MPJPE :data:`BAD_MPJPE_MM`, *good* when the site error is below
@@ -43,6 +46,7 @@ from experiments.ablations import aggregate
 from experiments.executor import Render, Track, run_tasks
 from experiments.io import save_figure, staged_dir, write_csv, write_text
 from geotrack.errors import GeoTrackError
+from geotrack.tracker import RULE_ISSUES, FrameDiagnostics, FrameStatus, frame_issues, frame_status
 
 __all__ = [
     "RESOLUTIONS",
@@ -56,6 +60,8 @@ __all__ = [
     "Cell",
     "cells",
     "detector_table",
+    "detector_sweep",
+    "rescore",
     "run_robustness",
 ]
 
@@ -87,6 +93,9 @@ GOOD_MPJPE_MM = 50.0
 RECALL_TARGET = 0.95
 FALSE_ALARM_TARGET = 0.05
 OK_STATUS = "OK"
+#: Bounds (metres) of ``weakly_determined`` the detector sweep re-scores the frames with,
+#: ``max_sensitivity_m`` and ``max_site_sensitivity_m`` set alike (1 m: about off).
+SWEEP_BOUNDS_M = (0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 1.0)
 
 
 @dataclass(frozen=True)
@@ -187,6 +196,110 @@ def detector_table(frames: pd.DataFrame, by: str = "variant") -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: FrameDiagnostics fields :func:`geotrack.tracker.frame_issues` reads, stored in the
+#: per-frame table as ``diag_<name>``.
+_RULE_FIELDS = (
+    "visible_fraction",
+    "texture",
+    "ncc",
+    "ncc_min",
+    "constraint_distance_m",
+    "image_pull_px",
+    "sensitivity_m",
+    "site_sensitivity_m",
+)
+
+
+def _split(column: pd.Series) -> list[tuple[str, ...]]:
+    return [tuple(x for x in str(v).split("|") if x) for v in column.fillna("").astype(str)]
+
+
+def rescore(frames: pd.DataFrame, options) -> np.ndarray:
+    """Whether each frame of the per-frame table would raise an alarm (status not OK) under
+    ``options`` (a :class:`geotrack.TrackerOptions`): its evidence, the ``diag_*`` columns,
+    goes through :func:`geotrack.tracker.frame_issues` again. The solver's own events
+    (``diverged``, ``constraint_far_at_q0``, ...) are kept as recorded. The status does not
+    feed back into the tracking, so with the run's own options this gives the recorded
+    status (a test checks it)."""
+    missing = [f"diag_{k}" for k in (*_RULE_FIELDS, "issues", "active_limits") if f"diag_{k}" not in frames]
+    if missing:
+        raise GeoTrackError(
+            f"the per-frame table has no {missing}: re-score only frames of the tracker's "
+            f"methods, written by this version (experiments.robustness)"
+        )
+    values = {k: frames[f"diag_{k}"].astype(float).to_numpy() for k in _RULE_FIELDS}
+    events = [tuple(i for i in v if i not in RULE_ISSUES) for v in _split(frames["diag_issues"])]
+    limits = _split(frames["diag_active_limits"])
+    alarm = np.empty(len(frames), bool)
+    for i in range(len(frames)):
+        d = FrameDiagnostics(
+            iterations=0,
+            residual=float("nan"),
+            n_points=0,
+            constraint_distance_m=values["constraint_distance_m"][i],
+            status=FrameStatus.OK,
+            seconds=0.0,
+            issues=events[i],
+            active_limits=limits[i],
+            **{k: values[k][i] for k in _RULE_FIELDS if k != "constraint_distance_m"},
+        )
+        alarm[i] = frame_status(frame_issues(d, options)) is not FrameStatus.OK
+    return alarm
+
+
+def detector_sweep(frames: pd.DataFrame, bounds=SWEEP_BOUNDS_M, by: str = "scene") -> pd.DataFrame:
+    """Recall and false-alarm rate per ``by`` value (and over all frames) with the bound of
+    ``weakly_determined`` (``max_sensitivity_m`` = ``max_site_sensitivity_m``) at each of
+    ``bounds``, the other rules at their defaults; the frames as :func:`detector_table`
+    scores them."""
+    frames = frames[frames["frame"] > 0].reset_index(drop=True)
+    bad, good, _ = _classes(frames)
+    groups = [(v, (frames[by] == v).to_numpy()) for v in dict.fromkeys(frames[by])]
+    groups.append(("all", np.ones(len(frames), bool)))
+    rows = []
+    for bound in bounds:
+        options = geotrack.TrackerOptions(max_sensitivity_m=bound, max_site_sensitivity_m=bound)
+        alarm = rescore(frames, options)
+        for value, m in groups:
+            b, g = bad.to_numpy() & m, good.to_numpy() & m
+            rows.append(
+                {
+                    "bound_mm": 1000.0 * bound,
+                    by: value,
+                    "bad": int(b.sum()),
+                    "good": int(g.sum()),
+                    "recall": (alarm & b).sum() / b.sum() if b.any() else np.nan,
+                    "false_alarm_rate": (alarm & g).sum() / g.sum() if g.any() else np.nan,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def sweep_figure(sweep: pd.DataFrame, name: str, by: str = "scene"):
+    """Recall against false-alarm rate, one curve per ``by`` value, a point per bound."""
+    fig, ax = plt.subplots(figsize=(4.6, 3.6), layout="constrained")
+    for value, g in sweep.groupby(by, sort=False):
+        ax.plot(100 * g["false_alarm_rate"], 100 * g["recall"], "o-", ms=3, label=str(value))
+        for _, r in g.iterrows():
+            if np.isfinite(r["recall"]) and np.isfinite(r["false_alarm_rate"]):
+                ax.annotate(
+                    f"{r['bound_mm']:g}",
+                    (100 * r["false_alarm_rate"], 100 * r["recall"]),
+                    fontsize=6,
+                    xytext=(2, 2),
+                    textcoords="offset points",
+                )
+    ax.axhline(100 * RECALL_TARGET, color="0.6", lw=0.8, ls="--")
+    ax.axvline(100 * FALSE_ALARM_TARGET, color="0.6", lw=0.8, ls="--")
+    ax.set_xlim(0, 100)
+    ax.set_ylim(0, 101)
+    ax.set_xlabel("false alarms on good frames (%)")
+    ax.set_ylabel("recall on bad frames (%)")
+    ax.set_title(f"{name}: loss detector, weakly_determined bound (mm) swept", fontsize=8)
+    ax.legend(fontsize=7)
+    return fig
+
+
 def detector_markdown(table: pd.DataFrame, by: str = "variant") -> str:
     """The confusion table as markdown (the README includes it)."""
 
@@ -216,6 +329,14 @@ def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
         f"!= {OK_STATUS}; frame 0 not scored.\n\n"
     )
     write_text(out / f"robustness_{name}_detector.md", note + detector_markdown(table))
+    mine = frames[frames["variant"] == DEFAULT_VARIANT] if "variant" in frames else frames
+    if mine.empty or "diag_sensitivity_m" not in mine:
+        return
+    sweep = detector_sweep(mine)
+    write_csv(out / f"robustness_{name}_detector_sweep.csv", sweep, float_format="%.6g")
+    fig = sweep_figure(sweep, name)
+    save_figure(fig, out / f"robustness_{name}_detector_sweep.png")
+    plt.close(fig)
 
 
 #: Colour range of the heat maps (mm, log scale), the same in every panel and figure.

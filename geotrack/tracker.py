@@ -323,6 +323,22 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
     ),
 }
 
+#: The issues :func:`frame_issues` derives from a frame's evidence; the others in
+#: :data:`ISSUES` are events of the solve, recorded as they happen.
+RULE_ISSUES = frozenset(
+    {
+        "few_points",
+        "no_texture",
+        "photometric",
+        "part_mismatch",
+        "unverified",
+        "constraint_unsatisfied",
+        "limit_vs_constraint",
+        "constraint_conflict",
+        "weakly_determined",
+    }
+)
+
 #: A constrained site this far from its locus when the constraint starts (q0, or the
 #: prediction of the frame its schedule switches it on) is reported, metres.
 FAR_AT_START_M = 0.05

@@ -159,3 +159,71 @@ def test_criterion_table_compares_the_default_with_the_best_other_variant():
     assert not t.loc["b", "passed"]  # 1.6x
     assert not t.loc["c", "passed"]  # better, but loses a run the old variant keeps
     assert list(t.index) == ["a", "b", "c"]  # gradient-only rows are not judged
+
+
+def _diagnostics(sensitivity_mm, **changes):
+    from geotrack.tracker import FrameDiagnostics, FrameStatus, frame_issues, frame_status
+
+    out = []
+    opt = geotrack.TrackerOptions()
+    for s in sensitivity_mm:
+        evidence = dict(constraint_distance_m=float("nan"), ncc=0.95, ncc_min=0.9)
+        evidence.update(visible_fraction=0.9, texture=1.0, sensitivity_m=s / 1000.0)
+        d = FrameDiagnostics(
+            iterations=3,
+            residual=0.01,
+            n_points=500,
+            status=FrameStatus.OK,
+            seconds=0.0,
+            **{**evidence, **changes},
+        )
+        issues = frame_issues(d, opt)
+        out.append(dataclasses.replace(d, issues=issues, status=frame_status(issues)))
+    return out
+
+
+def _columns(diags, site, mpjpe, scene="s"):
+    from experiments.methods import _diagnostic_columns  # what the runs write
+
+    cols = {f"diag_{k}": v for k, v in _diagnostic_columns(diags).items()}
+    return pd.DataFrame(
+        {
+            "scene": scene,
+            "variant": "default",
+            "frame": np.arange(1, len(diags) + 1),
+            "status": [d.status.name for d in diags],
+            "site_err_mm": site,
+            "mpjpe_mm": mpjpe,
+            **cols,
+        }
+    )
+
+
+def test_rescore_with_the_default_options_gives_the_recorded_status():
+    diags = _diagnostics([1.0, 9.0, 1.0])
+    diags += _diagnostics([1.0], issues=("diverged",))  # a solver event is kept
+    diags += _diagnostics([1.0], constraint_distance_m=0.01, active_limits=("knee",))
+    frames = _columns(diags, site=[1.0] * 5, mpjpe=[1.0] * 5)
+    recorded = frames["status"] != "OK"
+    assert list(recorded) == [False, True, False, True, True]
+    alarm = robustness.rescore(frames, geotrack.TrackerOptions())
+    np.testing.assert_array_equal(alarm, recorded)
+    looser = geotrack.TrackerOptions(max_sensitivity_m=0.01)
+    assert list(robustness.rescore(frames, looser)) == [False, False, False, True, True]
+    with pytest.raises(GeoTrackError, match="diag_"):
+        robustness.rescore(frames.drop(columns=["diag_sensitivity_m"]), looser)
+
+
+def test_detector_sweep_trades_recall_for_false_alarms():
+    # two bad frames (30 mm) with bounds 3 and 30 mm, two good ones (1 mm) with 1 and 8 mm
+    a = _columns(_diagnostics([3.0, 30.0]), site=[30.0, 30.0], mpjpe=[1.0, 1.0], scene="a")
+    b = _columns(_diagnostics([1.0, 8.0]), site=[1.0, 1.0], mpjpe=[1.0, 1.0], scene="b")
+    sweep = robustness.detector_sweep(pd.concat([a, b]), bounds=(0.002, 0.005, 0.05))
+    assert list(sweep["scene"]) == ["a", "b", "all"] * 3
+    s = sweep.set_index(["bound_mm", "scene"])
+    assert s.loc[(2.0, "all"), "recall"] == 1.0 and s.loc[(2.0, "all"), "false_alarm_rate"] == 0.5
+    assert s.loc[(5.0, "a"), "recall"] == 0.5 and s.loc[(5.0, "b"), "false_alarm_rate"] == 0.5
+    assert s.loc[(50.0, "all"), "recall"] == 0.0 and s.loc[(50.0, "all"), "false_alarm_rate"] == 0.0
+    assert np.isnan(s.loc[(5.0, "b"), "recall"])  # no bad frame in b
+    fig = robustness.sweep_figure(sweep, "test")
+    assert len(fig.axes[0].lines) == 3 + 2  # a curve per scene and "all", two target lines

@@ -314,3 +314,33 @@ def test_a_frame_without_evidence_is_not_ok():
     assert issues == ("unverified",)
     assert frame_status(issues) is FrameStatus.DEGRADED
     assert frame_issues(diag(0.3, float("nan")), opt) == ("photometric",)
+
+
+def test_rule_issues_are_the_issues_frame_issues_derives():
+    # Every rule of frame_issues fires on this evidence (the worst of each kind); what it
+    # returns beyond the solver's own events is RULE_ISSUES, and those are all in ISSUES.
+    from geotrack.tracker import ISSUES, RULE_ISSUES, FrameDiagnostics, FrameStatus, frame_issues
+
+    opt = geotrack.TrackerOptions()
+
+    def issues(**evidence):
+        d = FrameDiagnostics(
+            iterations=1,
+            residual=0.1,
+            n_points=10,
+            constraint_distance_m=1.0,
+            status=FrameStatus.OK,
+            seconds=0.0,
+            issues=("constraint_far_at_q0",),
+            active_limits=("knee",),
+            image_pull_px=100.0,
+            sensitivity_m=1.0,
+            texture=0.0,
+            visible_fraction=0.0,
+            **evidence,
+        )
+        return set(frame_issues(d, opt)) - {"constraint_far_at_q0"}
+
+    derived = issues(ncc=0.0) | issues(ncc=0.9, ncc_min=0.0) | issues()  # NaN ncc: unverified
+    assert derived == RULE_ISSUES
+    assert RULE_ISSUES <= set(ISSUES) and "constraint_far_at_q0" not in RULE_ISSUES
