@@ -11,6 +11,8 @@ NAME                 table
 ``leaderboard-SCENE`` ``results/benchmark/leaderboard.csv``: medians over seeds [interval]
 ``detector-NAME``    ``results/ablations/robustness_NAME_detector.csv``: the loss
                      detector's confusion table (NAME a scene or ``all``)
+``sweep-NAME``       ``results/ablations/robustness_NAME_detector_sweep.csv``: recall
+                     and false alarms per bound of ``weakly_determined``
 ===================  ================================================================
 """
 
@@ -85,8 +87,16 @@ def render_block(name: str, results: Path) -> str:
             f"python -m experiments.run ablate robustness {which}",
         )
         return robustness.detector_markdown(table)
+    if name.startswith("sweep-"):
+        which = name[len("sweep-") :]
+        table = _read(
+            results / "ablations" / f"robustness_{which}_detector_sweep.csv",
+            f"python -m experiments.run ablate robustness {which}",
+        )
+        return robustness.sweep_markdown(table)
     raise ValueError(
-        f"unknown README block {name!r}; blocks are SCENE-table, leaderboard-SCENE, detector-NAME"
+        f"unknown README block {name!r}; blocks are SCENE-table, leaderboard-SCENE, "
+        "detector-NAME, sweep-NAME"
     )
 
 

@@ -275,6 +275,24 @@ def detector_sweep(frames: pd.DataFrame, bounds=SWEEP_BOUNDS_M, by: str = "scene
     return pd.DataFrame(rows)
 
 
+def sweep_markdown(sweep: pd.DataFrame, by: str = "scene") -> str:
+    """The sweep as markdown: one row per bound, recall / false alarms per ``by`` value."""
+
+    def pct(v):
+        return "–" if pd.isna(v) else f"{100 * v:.1f} %"
+
+    values = list(dict.fromkeys(sweep[by]))
+    lines = [
+        "| bound (mm) | " + " | ".join(f"{v}: recall / false alarms" for v in values) + " |",
+        "|---|" + "---|" * len(values),
+    ]
+    for bound, g in sweep.groupby("bound_mm", sort=False):
+        g = g.set_index(by)
+        cells = [f"{pct(g.loc[v, 'recall'])} / {pct(g.loc[v, 'false_alarm_rate'])}" for v in values]
+        lines.append(f"| {bound:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def sweep_figure(sweep: pd.DataFrame, name: str, by: str = "scene"):
     """Recall against false-alarm rate, one curve per ``by`` value, a point per bound."""
     fig, ax = plt.subplots(figsize=(4.6, 3.6), layout="constrained")
