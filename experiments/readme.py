@@ -80,20 +80,17 @@ def render_block(name: str, results: Path) -> str:
         if scene not in set(board["scene"]):
             raise ValueError(f"block {name!r}: scene {scene!r} is not in the leaderboard")
         return benchmark.scene_markdown(board, runs, scene)
-    if name.startswith("detector-"):
-        which = name[len("detector-") :]
-        table = _read(
-            results / "ablations" / f"robustness_{which}_detector.csv",
-            f"python -m experiments.run ablate robustness {which}",
-        )
-        return robustness.detector_markdown(table)
-    if name.startswith("sweep-"):
-        which = name[len("sweep-") :]
-        table = _read(
-            results / "ablations" / f"robustness_{which}_detector_sweep.csv",
-            f"python -m experiments.run ablate robustness {which}",
-        )
-        return robustness.sweep_markdown(table)
+    for prefix, suffix, markdown in (
+        ("detector-", "detector", robustness.detector_markdown),
+        ("sweep-", "detector_sweep", robustness.sweep_markdown),
+    ):
+        if name.startswith(prefix):
+            which = name[len(prefix) :]
+            table = _read(
+                results / "ablations" / f"robustness_{which}_{suffix}.csv",
+                f"python -m experiments.run ablate robustness {which}",
+            )
+            return markdown(table)
     raise ValueError(
         f"unknown README block {name!r}; blocks are SCENE-table, leaderboard-SCENE, "
         "detector-NAME, sweep-NAME"
