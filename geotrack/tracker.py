@@ -319,6 +319,10 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "a scheduled constraint switches on far (> 5 cm) from its tracked site",
     ),
+    "constraint_suspended": (
+        FrameStatus.DEGRADED,
+        "a scheduled constraint is held back: the solve failed when it switched on",
+    ),
     "unverified": (
         FrameStatus.DEGRADED,
         "too few reference points are in view to check the pose against the image",
@@ -938,6 +942,9 @@ class Tracker:
         self.q0 = self.body.check_qpos(q0, "q0")
         self.constraints = check_constraints(constraints, self.body)
         self._now = self.constraints  # those active in the current frame
+        #: ids of scheduled constraints held back after switching on far from their site
+        #: made the solve fail (Tracker._suspend)
+        self._suspended: set[int] = set()
         if contacts is not None and not isinstance(contacts, ContactOptions):
             raise GeoTrackError(
                 f"contacts must be geotrack.ContactOptions or None; got {type(contacts).__name__}"
@@ -996,8 +1003,13 @@ class Tracker:
             tpls.append(tpl)
             vis.append(v)
             used.append(view.finish(tpl.subset(v)) if not v.all() else tpl)
+        joining = self._starting() + self._resume(q_pred)
         far = self._far_at_start(q_pred)
         fit = self._align(stacks, used, q_pred)
+        if fit["issues"] and joining:
+            self._suspend(joining, q_pred)
+            fit = self._align(stacks, used, q_pred)
+        held_back = ("constraint_suspended",) if self._suspended else ()
         if self.contacts is not None:
             fit = self._contacts(fit, stacks, used, q_pred)
         q = fit["q"]
@@ -1008,7 +1020,7 @@ class Tracker:
             constraint_distance_m=constraint_distance(self.body, q, self._now),
             status=FrameStatus.OK,
             seconds=0.0,
-            issues=tuple(fit["issues"]) + far,
+            issues=tuple(fit["issues"]) + far + held_back,
             ncc=fit["ncc"],
             ncc_min=fit["ncc_min"],
             ncc_min_body=fit["ncc_min_body"],
@@ -1054,7 +1066,7 @@ class Tracker:
         its locus at the prediction (a foot lost during its swing, then told where it
         lands: the frame may diverge)."""
         t = self.index
-        starting = [c for c in self._now if c.active is not None and t > 0 and not c.active[t - 1]]
+        starting = self._starting()
         if not starting:
             return ()
         dist = constraint_distance(self.body, q_pred, starting)
@@ -1069,9 +1081,51 @@ class Tracker:
         )
         return ("constraint_far_at_start",)
 
+    def _starting(self) -> list:
+        """The scheduled constraints that switch on in this frame."""
+        t = self.index
+        return [c for c in self._now if c.active is not None and t > 0 and not c.active[t - 1]]
+
+    def _suspend(self, joining, q_pred) -> None:
+        """The solve failed in a frame where the scheduled constraints ``joining`` switch on
+        (or rejoin): hold them back, so that the frame is solved again without them (a foot
+        lost in its swing, then told where it lands, asks for more motion than a frame
+        allows). They rejoin when their site is within :data:`FAR_AT_START_M` of its locus
+        at a frame's prediction (:meth:`_resume`), and are held back again if that fails."""
+        self._suspended |= {id(c) for c in joining}
+        self._set_constraints()
+        log.warning(
+            "frame %d: the solve failed with a constraint switching on %.0f mm from its site "
+            "(%s); held back until the site comes within %.0f mm",
+            self.index,
+            1000 * constraint_distance(self.body, q_pred, joining),
+            ", ".join(sorted({c.site for c in joining})),
+            1000 * FAR_AT_START_M,
+        )
+
+    def _resume(self, q_pred) -> list:
+        """Suspended constraints whose site is back within :data:`FAR_AT_START_M` at the
+        prediction rejoin (returned); a suspension ends with the constraint's active
+        period."""
+        if not self._suspended:
+            return []
+        active = active_constraints(self.constraints, self.index)
+        self._suspended &= {id(c) for c in active}
+        back = [
+            c
+            for c in active
+            if id(c) in self._suspended
+            and constraint_distance(self.body, q_pred, [c]) <= FAR_AT_START_M
+        ]
+        self._suspended -= {id(c) for c in back}
+        self._set_constraints()
+        return back
+
     def _set_constraints(self) -> None:
-        """This frame's constraints: the scheduled ones active now, and the contacts."""
-        self._now = active_constraints(self.constraints, self.index)
+        """This frame's constraints: the scheduled ones active now (less the suspended
+        ones), and the contacts."""
+        now = active_constraints(self.constraints, self.index)
+        self._now = tuple(c for c in now if id(c) not in self._suspended)
         if self.contacts is not None:
             self._now += self.contacts.constraints()
 

@@ -216,3 +216,33 @@ def test_a_constraint_switching_on_far_from_its_site_is_reported(arm, arm_camera
         assert flagged == [expect and k == t // 2 for k in range(t)]
         if expect:
             assert res.diagnostics[t // 2].status is not geotrack.FrameStatus.OK
+
+
+def test_a_constraint_whose_switching_on_fails_is_held_back_until_its_site_comes_near(
+    arm, arm_camera, arm_clip
+):
+    # The palm falls 20 cm over the clip. A plane 10 cm below it switches on in frame 4:
+    # with at most 0.3 rad of motion per frame the solve cannot get there and fails. The
+    # constraint is then held back (the frame solved without it) until the tracked palm
+    # is within 5 cm of the plane, and then holds it there.
+    frames, qpos = arm_clip
+    t = len(frames)
+    on = np.arange(t) >= 4
+    plane = geotrack.Plane([0.0, 0.0, 1.0], -0.28)
+    cons = (geotrack.SiteConstraint("palm", plane, 1.0, active=on),)
+    opt = geotrack.TrackerOptions(max_frame_motion=0.3)
+    res = geotrack.track(frames, arm_camera, arm, qpos[0], constraints=cons, options=opt)
+    issues = [d.issues for d in res.diagnostics]
+    assert "constraint_far_at_start" in issues[4] and "constraint_suspended" in issues[4]
+    assert not any(i in issues[4] for i in ("diverged", "non_finite"))
+    held = [k for k in range(t) if "constraint_suspended" in issues[k]]
+    assert held == list(range(4, held[-1] + 1)) and len(held) < t - 4  # it rejoins
+    assert not any("diverged" in i for i in issues)
+    free = geotrack.track(frames, arm_camera, arm, qpos[0], options=opt)
+    palm = np.array([arm.site_positions(q, ["palm"])[0] for q in res.qpos])
+    palm_free = np.array([arm.site_positions(q, ["palm"])[0] for q in free.qpos])
+    # held back: the image's palm (as the free track); rejoined: on the plane (measured
+    # 2026-12-15: held back in frames 4-11, failed retries at 47-16 mm from the plane, then
+    # within 2.03 mm of it, where the true palm dips 3 mm below it; bound 3 mm)
+    np.testing.assert_allclose(palm[held], palm_free[held], atol=1e-3)
+    assert np.abs(palm[held[-1] + 1 :, 2] - plane.offset).max() < 3e-3
