@@ -942,8 +942,8 @@ class Tracker:
         self.q0 = self.body.check_qpos(q0, "q0")
         self.constraints = check_constraints(constraints, self.body)
         self._now = self.constraints  # those active in the current frame
-        #: ids of scheduled constraints held back after switching on far from their site
-        #: made the solve fail (Tracker._suspend)
+        #: ids of scheduled constraints held back because the solve failed in the frame
+        #: they switched on (Tracker._suspend)
         self._suspended: set[int] = set()
         if contacts is not None and not isinstance(contacts, ContactOptions):
             raise GeoTrackError(
