@@ -1010,6 +1010,7 @@ class Tracker:
             self._suspend(joining, q_pred)
             fit = self._align(stacks, used, q_pred)
         held_back = ("constraint_suspended",) if self._suspended else ()
+        pulled = self._pulled_chains() if far else None
         if self.contacts is not None:
             fit = self._contacts(fit, stacks, used, q_pred)
         q = fit["q"]
@@ -1043,6 +1044,8 @@ class Tracker:
                 if opt.template_refresh and status is FrameStatus.OK:
                     tpl = view.refresh(tpl, stacks[k], q)
                 bodies = view.due(tpl, vis[k], q, q_pred, fit["mismatch"][k]) if healthy else None
+                if bodies is not None and pulled is not None:
+                    bodies = bodies | pulled
                 if bodies is not None and bodies.any():
                     tpl = view.rekey(tpl, stacks[k], q, q_pred, bodies)
                     rekeyed += [self._body_names[b] for b in np.flatnonzero(bodies)]
@@ -1080,6 +1083,24 @@ class Tracker:
             ", ".join(sorted({c.site for c in starting})),
         )
         return ("constraint_far_at_start",)
+
+    def _pulled_chains(self) -> np.ndarray | None:
+        """(nbody,) bool, or None: in a frame flagged ``constraint_far_at_start``, the bodies
+        from the site of each constraint switched on (and applied) up to the root body, to
+        be re-keyed after the frame. Their key frames were taken where the site was lost (a
+        foot in its swing): once the constraint has put it back, that reference no longer
+        matches the image."""
+        cons = self._starting()  # those applied (the held-back ones are not in _now)
+        if not cons:
+            return None
+        parent = self.body.model.body_parentid
+        mask = np.zeros(self.body.model.nbody, bool)
+        for b in self.body.model.site_bodyid[self.body.site_ids([c.site for c in cons])]:
+            b = int(b)
+            while b != 0 and parent[b] != 0:
+                mask[b] = True
+                b = int(parent[b])
+        return mask & self.body.moving_bodies
 
     def _starting(self) -> list:
         """The scheduled constraints that switch on in this frame."""

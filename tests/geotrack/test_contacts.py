@@ -218,6 +218,24 @@ def test_a_constraint_switching_on_far_from_its_site_is_reported(arm, arm_camera
             assert res.diagnostics[t // 2].status is not geotrack.FrameStatus.OK
 
 
+def test_the_chain_a_far_switch_on_pulls_is_re_keyed(arm, arm_camera, arm_clip):
+    # A plane 6 cm above the palm at a weight low enough for the solve to hold: the palm's
+    # chain below the root body (hand, lower arm) was keyed where the palm now is not, and
+    # is re-keyed after the frame; without the constraint it is not re-keyed there.
+    frames, qpos = arm_clip
+    t = len(frames)
+    on = np.arange(t) >= t // 2
+    palm = arm.site_positions(qpos[t // 2], ["palm"])[0]
+    plane = geotrack.Plane([0.0, 0.0, 1.0], palm[2] + 0.06)
+    cons = (geotrack.SiteConstraint("palm", plane, 0.3, active=on),)
+    res = geotrack.track(frames, arm_camera, arm, qpos[0], constraints=cons)
+    d = res.diagnostics[t // 2]
+    assert "constraint_far_at_start" in d.issues and "constraint_suspended" not in d.issues
+    assert {"hand", "lower"} <= set(d.rekeyed)
+    free = geotrack.track(frames, arm_camera, arm, qpos[0])
+    assert not {"hand", "lower"} <= set(free.diagnostics[t // 2].rekeyed)
+
+
 def test_a_constraint_whose_switching_on_fails_is_held_back_until_its_site_comes_near(
     arm, arm_camera, arm_clip
 ):
