@@ -105,3 +105,21 @@ def test_the_image_test_finds_more_of_the_walks_stances():
     assert recall >= 0.74 and recall > got["thresholds"][0]
     assert precision >= 0.91
     assert mpjpe <= 13.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, bar_mm", [(4, 20.0), (6, 50.0)])
+def test_the_true_schedule_holds_the_walks_that_a_far_switch_on_lost(seed, bar_mm):
+    """Regression bar, walk dev seeds 4 and 6, whole clip, the true schedule: a foot lost
+    in its swing gets its fixed point 65-90 cm away. Before the hold-back (a switch-on that
+    fails the solve is held back) and the re-key (the pulled leg keyed again) both runs
+    were lost, at 367 and 310 mm MPJPE. Measured since: 12.5 and 37.8 mm, never above the
+    100 mm loss line; bars 20 and 50 mm (the walk's per-seed numbers move by a few mm with
+    any change that touches a frame)."""
+    import sim_scenes
+    from experiments.runner import run_method
+
+    seq = sim_scenes.render("walk", seed=seed)
+    r = run_method(seq, "constrained", progress=False)
+    assert r.summary["lost_frame"] == -1
+    assert r.summary["mpjpe_mm"] <= bar_mm
