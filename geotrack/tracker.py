@@ -1093,13 +1093,9 @@ class Tracker:
         cons = self._starting()  # those applied (the held-back ones are not in _now)
         if not cons:
             return None
-        parent = self.body.model.body_parentid
         mask = np.zeros(self.body.model.nbody, bool)
         for b in self.body.model.site_bodyid[self.body.site_ids([c.site for c in cons])]:
-            b = int(b)
-            while b != 0 and parent[b] != 0:
-                mask[b] = True
-                b = int(parent[b])
+            mask[self._chain(int(b))] = True
         return mask & self.body.moving_bodies
 
     def _starting(self) -> list:
@@ -1221,15 +1217,18 @@ class Tracker:
         for view, (g, o) in zip(self.views, gains, strict=True):
             view.gain, view.offset = list(g), list(o)
 
-    def _leg_residual(self, fit: dict, body: int) -> float:
-        """RMS image residual over the points of ``body`` and its ancestors below the root
-        body (a foot, its shank and thigh)."""
+    def _chain(self, body: int) -> list[int]:
+        """``body`` and its ancestors below the root body (a foot, its shank and thigh)."""
         parent = self.body.model.body_parentid
         chain = []
-        b = body
-        while b != 0 and parent[b] != 0:
-            chain.append(b)
-            b = int(parent[b])
+        while body != 0 and parent[body] != 0:
+            chain.append(body)
+            body = int(parent[body])
+        return chain
+
+    def _leg_residual(self, fit: dict, body: int) -> float:
+        """RMS image residual over the points of :meth:`_chain` (``body``)."""
+        chain = self._chain(body)
         n = float(np.sum(fit["body_n"][chain]))
         return float(np.sqrt(np.sum(fit["body_sq"][chain]) / n)) if n > 0 else float("nan")
 
