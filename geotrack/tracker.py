@@ -128,6 +128,14 @@ class TrackerOptions:
         nearly flat, so the MAD is small): on the ski clip it lost the skier within one
         frame, while 4 kept the gradient-only MPJPE at 31 mm vs 40 mm without IRLS
         (30 frames, 640x480).
+    huber_min_sigma : float
+        Floor of the robust scale σ (brightness in [0, 1]). The default is the standard
+        deviation of 8-bit rounding, 1 / (255 √12): no real 8-bit frame is less noisy. A
+        rendered frame without noise and with flat albedo leaves most model pixels with a
+        residual of exactly 0, so the median |r| (and with it σ) collapses towards 0 and
+        every pixel that carries the motion becomes an outlier. On the door clip
+        (640x480, albedo, no noise, dev seed 3) that let the gradient-only hand drift
+        45 mm; with the floor it stays at 0.3 mm. 0: no floor.
     constant_velocity : bool
         Predict frame t from frames t − 1, t − 2 instead of holding the last pose.
     smoothing_sigma : float
@@ -196,6 +204,7 @@ class TrackerOptions:
     brightness_gain_offset: bool = True
     robust: bool = True
     huber_k: float = 4.0
+    huber_min_sigma: float = 1.0 / (255.0 * math.sqrt(12.0))
     constant_velocity: bool = False
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
@@ -807,7 +816,7 @@ class _View:
         r = np.where(ok, ref - e, 0.0)  # −E_t (eq. 4)
         rho = ok.astype(float)
         if opt.robust:
-            rho[ok] = _huber_weights(r[ok], opt.huber_k)
+            rho[ok] = _huber_weights(r[ok], opt.huber_k, opt.huber_min_sigma)
         args = (G, self.camera.R, bodies, pw, xpos, jacp, jacr)
         return _Rows(args, pts.segments, r, rho, e)
 
@@ -829,7 +838,7 @@ class _View:
         r = np.where(ok, ref - e, 0.0)
         n_used = int(ok.sum())
         rho = np.zeros(len(r))
-        rho[ok] = _huber_weights(r[ok], opt.huber_k) if opt.robust else 1.0
+        rho[ok] = _huber_weights(r[ok], opt.huber_k, opt.huber_min_sigma) if opt.robust else 1.0
         # per-body normalised cross-correlation of reference and image (gain/offset free)
         w = ok.astype(float)
         sw = np.bincount(b, weights=w, minlength=nbody)
@@ -855,7 +864,7 @@ class _View:
             valid=valid,
             ncc_b=ncc_b,
             mismatch=valid & (ncc_b < opt.degraded_ncc),
-            sigma_r=1.4826 * float(_median(np.abs(r[ok]))) if n_used else float("nan"),
+            sigma_r=_robust_scale(np.abs(r[ok]), opt.huber_min_sigma) if n_used else float("nan"),
         )
 
 
@@ -1478,12 +1487,17 @@ class Tracker:
         return float(np.max(pulls))
 
 
-def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
-    """IRLS weights ``min(1, kσ/|r|)`` with σ = 1.4826 · median |r| (robust scale)."""
+def _robust_scale(a: np.ndarray, floor: float) -> float:
+    """σ = 1.4826 · median |r| of the absolute residuals ``a``, at least ``floor``."""
+    return max(1.4826 * float(_median(a)), floor)
+
+
+def _huber_weights(r: np.ndarray, k: float, floor: float = 0.0) -> np.ndarray:
+    """IRLS weights ``min(1, kσ/|r|)`` with σ the robust scale (:func:`_robust_scale`)."""
     if len(r) == 0:
         return np.ones(0)
     a = np.abs(r)
-    sigma = 1.4826 * _median(a)
+    sigma = _robust_scale(a, floor)
     if sigma <= 0:
         return np.ones(len(r))
     return np.where(a <= k * sigma, 1.0, k * sigma / np.maximum(a, 1e-30))
