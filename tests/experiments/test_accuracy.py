@@ -114,3 +114,19 @@ def test_door_constrained_absolute_bounds(door, seed, site, violation, joints, m
     assert cons["joint_rmse_deg"] < 1.5 * joints
     assert cons["mpjpe_mm"] < 1.5 * mpjpe
     assert cons["lost_frame"] == -1
+
+
+def test_flat_albedo_without_noise_keeps_the_gradient_only_hand():
+    # A noiseless render with flat albedo leaves most model pixels with a residual of
+    # exactly 0; without a floor on the robust scale (TrackerOptions.huber_min_sigma) the
+    # MAD collapsed and every pixel that carries the motion became an outlier. Door, dev
+    # seed 3, 640x480, no shading, no noise, 50 frames, gradient-only, measured
+    # 2026-12-15: hand (site) error 0.42 mm mean with the floor, 16.0 mm without it
+    # (45 mm over the whole clip). Bound: 1.5x the measured value.
+    run = run_scene(
+        "door", methods=["gradient"], seed=3, n_frames=50, width=640, height=480,
+        shading=False, progress=False, jobs=1,
+    )
+    row = run.row("gradient")
+    assert row["site_err_mm"] < 1.5 * 0.42
+    assert row["lost_frame"] == -1

@@ -344,3 +344,20 @@ def test_rule_issues_are_the_issues_frame_issues_derives():
     derived = issues(ncc=0.0) | issues(ncc=0.9, ncc_min=0.0) | issues()  # NaN ncc: unverified
     assert derived == RULE_ISSUES
     assert RULE_ISSUES <= set(ISSUES) and "constraint_far_at_q0" not in RULE_ISSUES
+
+
+def test_the_robust_scale_has_a_floor():
+    # 70 % of the residuals exactly 0 (a flat, noiseless render): the MAD is 0
+    from geotrack.tracker import _huber_weights
+
+    r = np.zeros(1000)
+    r[:300] = np.linspace(-0.05, 0.05, 300)
+    floor = O().huber_min_sigma
+    assert floor == pytest.approx(1 / (255 * np.sqrt(12)))
+    w = _huber_weights(r, 4.0, floor)
+    # |r| ≤ 4σ keeps weight 1; beyond it kσ/|r|, with σ the floor
+    np.testing.assert_allclose(w, np.minimum(1.0, 4 * floor / np.maximum(np.abs(r), 1e-30)))
+    tiny = r.copy()
+    tiny[300:] = 1e-9  # almost 0: without the floor σ ~ 1e-9 and the signal is all outliers
+    assert _huber_weights(tiny, 4.0, 0.0)[np.abs(r) > 1e-3].max() < 1e-5
+    assert _huber_weights(tiny, 4.0, floor)[np.abs(r) < 4 * floor].min() == 1.0
