@@ -137,7 +137,12 @@ class TrackerOptions:
         (640x480, albedo, no noise, dev seed 3) that let the gradient-only hand drift
         45 mm; with the floor it stays at 0.3 mm. 0: no floor.
     constant_velocity : bool
-        Predict frame t from frames t − 1, t − 2 instead of holding the last pose.
+        Predict frame t from frames t − 1, t − 2 (each joint at its last velocity)
+        instead of holding the last pose. Measured on dev seeds (MPJPE medians): the
+        walk's swinging leg moves up to 6 cm per frame, and holding the last pose lost it
+        (gradient-only 36.6 → 8.0 mm with the prediction, lost runs 5/10 → 0/10; true
+        contact schedule 12.3 → 5.3 mm); ski gradient-only 22.8 → 16.8 mm, constrained
+        14.1 → 15.2 mm; door and lift within ±8 %.
     smoothing_sigma : float
         Gaussian pre-smoothing of each frame, pixels (full resolution).
     erosion_px : int
@@ -205,7 +210,7 @@ class TrackerOptions:
     robust: bool = True
     huber_k: float = 4.0
     huber_min_sigma: float = 1.0 / (255.0 * math.sqrt(12.0))
-    constant_velocity: bool = False
+    constant_velocity: bool = True
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     point_stride: int = 1
@@ -250,7 +255,8 @@ class TrackerOptions:
     def legacy(cls, **changes) -> TrackerOptions:
         """The default tracker as first landed: one reference from frame 0, extended where
         new surface comes into view; one thinning grid for all bodies; joint limits clipped
-        after each update. Kept so that ablations can compare against it."""
+        after each update; the last pose as the prediction, no floor on the robust scale.
+        Kept so that ablations can compare against it."""
         base = dict(
             rekey_rotation_deg=math.inf,
             rekey_coverage=0.0,
@@ -258,6 +264,8 @@ class TrackerOptions:
             min_body_points=0,
             bounded_solve=False,
             pyramid_levels=3,
+            constant_velocity=False,
+            huber_min_sigma=0.0,
         )
         base.update(changes)
         return cls(**base)
@@ -967,6 +975,10 @@ class Tracker:
         self.views = [_View(c, self.body, options, self.n_levels) for c in self.cameras]
         self.index = -1
         self._history: list[np.ndarray] = []  # the last two poses
+        #: the last change of pose is a motion (constant_velocity extrapolates it), and the
+        #: constraints it was tracked under (Tracker._constraint_key)
+        self._steady = True
+        self._key: tuple = ((), ())
         self._logged: tuple[str, ...] = ()  # the issues last logged (a run is logged once)
         self._n_first = 0
         self._texture_first = float("nan")
@@ -999,7 +1011,7 @@ class Tracker:
         opt = self.opt
         q_prev = self._history[-1]
         q_pred = q_prev
-        if opt.constant_velocity and len(self._history) >= 2:
+        if opt.constant_velocity and len(self._history) >= 2 and self._steady:
             q_pred = self.body.integrate(q_prev, self.body.difference(q_prev, self._history[-2]))
         tpls, vis, used = [], [], []
         for view in self.views:
@@ -1015,6 +1027,11 @@ class Tracker:
         joining = self._starting() + self._resume(q_pred)
         far = self._far_at_start(q_pred)
         fit = self._align(stacks, used, q_pred)
+        if fit["issues"] and q_pred is not q_prev:
+            # the extrapolated start asked for too much: start again from the last pose
+            log.debug("frame %d: solved again from the last pose", self.index)
+            q_pred = q_prev
+            fit = self._align(stacks, used, q_pred)
         if fit["issues"] and joining:
             self._suspend(joining, q_pred)
             fit = self._align(stacks, used, q_pred)
@@ -1061,6 +1078,12 @@ class Tracker:
                 view.template = tpl
         for view, st in zip(self.views, stacks, strict=True):
             view.prev_stacks = st
+        # this frame's change of pose is a motion to extrapolate only when it was tracked
+        # under the constraints of the frame before (a constraint that switches on or off
+        # moves the pose at once, and that jump is no velocity)
+        key = self._constraint_key()
+        self._steady = status is not FrameStatus.LOST and key == self._key
+        self._key = key
         self._push(q)
         self._logged = log_status(self.index, status, issues, self._logged)
         diag = dataclasses.replace(
@@ -1241,6 +1264,12 @@ class Tracker:
         n = float(np.sum(fit["body_n"][chain]))
         return float(np.sqrt(np.sum(fit["body_sq"][chain]) / n)) if n > 0 else float("nan")
 
+    def _constraint_key(self) -> tuple:
+        """Which constraints hold in this frame: the scheduled ones (by identity) and the
+        contacts (by site)."""
+        scheduled = tuple(id(c) for c in self._now if any(c is d for d in self.constraints))
+        return scheduled, self.contacts.in_contact if self.contacts is not None else ()
+
     def _push(self, q) -> None:
         self._history = [*self._history[-1:], np.array(q)]
 
@@ -1277,6 +1306,7 @@ class Tracker:
         if self.contacts is not None:
             self.contacts.update(0, self.body.site_positions(q, self.contacts.sites))
             self._set_constraints()
+        self._key = self._constraint_key()
         dist = constraint_distance(self.body, q, self._now)
         issues = ()
         if self._now and dist > FAR_AT_START_M:
