@@ -30,6 +30,13 @@ time:
   the frames after lift-off. Nor did the leg's residual with and without the contacts:
   its ratio was 1.0-2.4 at the lift-offs found inside true stances and 1.0-4.1 at the
   true ones, seeds 0-1.)
+- **where the contact is**: a planted site does not move, so each frame's solution without
+  it (the lift-off test's) is one more measurement of where it rests. While the contact
+  lasts its fixed point is the mean of its touch-down position and of these positions
+  (dropped onto the ground), so that a foot that landed a little off where the image puts
+  it is not held there for the whole stance (``refine_points``; with a known ``ground``
+  only: without one, lift-off is judged by the distance from the fixed point, which must
+  then stay where the contact began).
 - **re-arming**: a released site may touch down by the thresholds again only after it
   has been seen away from the ground (higher than ``arm_height_m``, or faster than
   ``arm_speed_m_s``), so a foot that just lifted is not planted again at once; until
@@ -84,6 +91,10 @@ class ContactOptions:
     on_residual_ratio : float
         The image test keeps a contact when the leg's residual with it is at most this
         times the residual without it.
+    refine_points : bool
+        With a ``ground``: move each fixed point to the mean of the site's positions in
+        the frames solved without it while the contact lasts (False, or no ground: it
+        stays where the contact began).
     """
 
     sites: tuple
@@ -98,6 +109,7 @@ class ContactOptions:
     test_speed_m_s: float | None = 0.3
     test_height_m: float = 0.04
     on_residual_ratio: float = 1.03
+    refine_points: bool = True
 
     def __post_init__(self):
         sites = (self.sites,) if isinstance(self.sites, str) else tuple(self.sites)
@@ -140,6 +152,10 @@ class ContactOptions:
             v = self.on_residual_ratio
             if isinstance(v, bool) or not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
                 raise GeoTrackError(f"ContactOptions.on_residual_ratio must be > 0; got {v!r}")
+        if not isinstance(self.refine_points, bool):
+            raise GeoTrackError(
+                f"ContactOptions.refine_points must be a bool; got {self.refine_points!r}"
+            )
         # the weight is checked as any constraint's
         SiteConstraint(sites[0], FixedPoint(np.zeros(3)), self.weight)
 
@@ -160,6 +176,10 @@ class ContactDetector:
         self._last: np.ndarray | None = None  # site positions (k, 3) in the previous frame
         #: armed free sites within the test gate after :meth:`update`: site -> ground point
         self.candidates: dict[str, np.ndarray] = {}
+        # site -> (sum, count) of its position measurements in the current contact, and
+        # the point they gave (a point set elsewhere starts a new contact)
+        self._seen: dict[str, tuple[np.ndarray, int]] = {}
+        self._given: dict[str, np.ndarray] = {}
 
     @property
     def in_contact(self) -> tuple[str, ...]:
@@ -188,7 +208,24 @@ class ContactDetector:
             del self.points[s]
             self.armed[s] = False
             log.info("frame %d: %s lifts off", index, s)
+        if o.refine_points and o.ground is not None:
+            for s, p in free.items():
+                if s in self.points:
+                    self._measure(s, p)
         return tuple(gone)
+
+    def _measure(self, s: str, p: np.ndarray) -> None:
+        """One more position ``p`` of the planted site ``s``: its point becomes the mean of
+        the contact's measurements (the touch-down position counts as the first)."""
+        ground = self.opt.ground
+        p = np.asarray(p, dtype=float)
+        p = p - float(ground.signed_distance(p[None])[0]) * ground.normal
+        point = self.points[s]
+        if self._given.get(s) is not point:  # a new contact
+            self._seen[s] = (np.array(point, dtype=float), 1)
+        total, n = self._seen[s]
+        self._seen[s] = (total + p, n + 1)
+        self.points[s] = self._given[s] = (total + p) / (n + 1)
 
     def update(self, index: int, positions: np.ndarray) -> tuple[str, ...]:
         """Positions (k, 3) of :attr:`sites` at this frame's final pose: touch-downs and

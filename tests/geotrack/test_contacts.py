@@ -68,6 +68,31 @@ def test_a_site_just_released_is_not_planted_again_until_it_has_left():
     assert d.in_contact == ("heel",)
 
 
+def test_a_planted_point_moves_to_the_mean_of_the_free_solutions():
+    # touch-down 30 mm short of where the image then puts the heel, every frame
+    d = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND))
+    d.update(0, np.array([[0.0, 0.0, 0.0]]))
+    for t in range(1, 4):  # each free solve 30 mm on and 5 mm up (below off_height_m)
+        assert d.lifted(t, {"heel": np.array([0.03, 0.0, 0.005])}) == ()
+    # the mean of the touch-down and three free positions, dropped onto the ground
+    np.testing.assert_allclose(d.points["heel"], [0.0225, 0.0, 0.0], atol=1e-12)
+    # lifted off and planted again: a new contact starts from its own touch-down
+    d.lifted(4, {"heel": np.array([0.03, 0.0, 0.05])})
+    d.update(4, np.array([[0.03, 0.0, 0.05]]))  # away: armed again
+    d.update(5, np.array([[0.2, 0.0, 0.0]]))
+    d.update(6, np.array([[0.2, 0.0, 0.0]]))
+    np.testing.assert_allclose(d.points["heel"], [0.2, 0.0, 0.0], atol=1e-12)
+    d.lifted(7, {"heel": np.array([0.21, 0.0, 0.0])})
+    np.testing.assert_allclose(d.points["heel"], [0.205, 0.0, 0.0], atol=1e-12)
+    # refine_points=False: it stays where the contact began
+    fixed = ContactDetector(geotrack.ContactOptions(("heel",), FPS, GROUND, refine_points=False))
+    fixed.update(0, np.zeros((1, 3)))
+    fixed.lifted(1, {"heel": np.array([0.03, 0.0, 0.005])})
+    np.testing.assert_allclose(fixed.points["heel"], [0.0, 0.0, 0.0])
+    with pytest.raises(geotrack.GeoTrackError, match="refine_points must be a bool"):
+        geotrack.ContactOptions(("heel",), FPS, refine_points=1)
+
+
 def test_without_ground_contact_needs_a_speed_and_not_the_first_frame():
     d = ContactDetector(geotrack.ContactOptions(("heel",), FPS))
     d.update(0, np.array([[0.0, 0.0, 1.0]]))
