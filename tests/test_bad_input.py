@@ -830,7 +830,8 @@ def _(ctx):
     argv += ["--no-progress", "--no-videos", "--out", str(ctx.tmp / "out")]
     proc = command(ctx, argv, cache=ctx.tmp / "cache")  # an empty cache: it renders
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr == ""  # no bar, the renderer's neither
+    assert message_lines(proc.stderr) == []  # no bar, the renderer's neither
+    assert not _BAR.search(proc.stderr)
     return "exit 0", proc.stderr
 
 
@@ -840,11 +841,18 @@ ROWS = doc_rows()
 
 
 _BAR = re.compile(r"\d+%\|")  # a tqdm progress bar's line
+# the tracker's own report of a frame's status (the 64x48 clips are weakly determined)
+_STATUS = re.compile(r"^frame \d+: (OK|DEGRADED|LOST) \(")
 
 
 def message_lines(stderr: str) -> list[str]:
-    """A command's stderr without progress bars and blank lines."""
-    return [x for x in re.split(r"[\r\n]", stderr) if x.strip() and not _BAR.search(x)]
+    """A command's stderr without progress bars, the tracker's status lines and blank
+    lines."""
+    return [
+        x
+        for x in re.split(r"[\r\n]", stderr)
+        if x.strip() and not _BAR.search(x) and not _STATUS.match(x)
+    ]
 
 
 @pytest.mark.parametrize("row", ROWS, ids=[r.id for r in ROWS])
