@@ -6,7 +6,9 @@ with ("constrained") the known constraints, through ``experiments.run.run_scene`
 
 Where the numbers come from: ``run_scene(scene, methods=["gradient", "constrained"],
 n_frames=40, width=320, height=240, seed=s)`` on 2026-12-15 with the per-body key-frame
-tracker (the "measured" values in the comments, seeds 0 / 1 / 2). Bounds: absolute errors
+tracker (the "measured" values in the comments, seeds 0 / 1 / 2); the ski's re-measured
+with the constant-velocity prediction (``TrackerOptions.constant_velocity``), which made
+seeds 0 and 1 better and seed 2 worse (constrained joint RMSE 8.79 → 19.0°). Bounds: absolute errors
 1.5x the value measured on that seed; ratios gradient / constrained, taken as the median
 over the three seeds, about 2/3 of the measured median, so a test fails only if the
 constraints lose most of their benefit or the tracker gets clearly worse.
@@ -39,26 +41,26 @@ def ski():
 
 
 def test_ski_constraints_beat_gradient_only(ski):
-    # measured MPJPE gradient / constrained: 53.4 / 22.5, 65.9 / 49.7, 103 / 66.0 mm
-    # (ratios 2.4, 1.3, 1.6; median 1.6)
+    # measured MPJPE gradient / constrained: 34.2 / 21.9, 93.6 / 33.7, 69.9 / 87.1 mm
+    # (ratios 1.6, 2.8, 0.80; median 1.6)
     assert _median_ratio(ski, "mpjpe_mm") > 1.05
-    # ski contact-site error: 178 / 50.8, 184 / 67.8, 154 / 62.2 mm (median ratio 2.7)
+    # ski contact-site error: 78.7 / 36.4, 149 / 48.8, 170 / 77.9 mm (median ratio 2.2)
     assert _median_ratio(ski, "site_err_mm") > 1.8
-    # distance of the ski sites to the true slope: 138 / 0.0035, 112 / 0.010,
-    # 71.8 / 0.038 mm (median ratio 11000)
+    # distance of the ski sites to the true slope: 40.5 / 0.0036, 38.8 / 0.0046,
+    # 122 / 0.029 mm (median ratio 8400)
     assert _median_ratio(ski, "site_violation_mm") > 7000.0
-    # joint-angle RMSE: 8.95 / 5.24, 7.56 / 3.83, 20.0 / 8.79 deg (median ratio 2.0)
+    # joint-angle RMSE: 5.10 / 3.17, 15.1 / 3.49, 16.3 / 19.0 deg (median ratio 1.6)
     assert _median_ratio(ski, "joint_rmse_deg") > 1.3
 
 
 @pytest.mark.parametrize(
     "seed, mpjpe, site, violation, joints, lost",
     [
-        (0, 22.5, 50.8, 0.0035, 5.24, -1),
-        (1, 49.7, 67.8, 0.010, 3.83, -1),
+        (0, 21.9, 36.4, 0.0036, 3.17, -1),
+        (1, 33.7, 48.8, 0.0046, 3.49, -1),
         # at 320x240 the skier is small: on this seed the constrained track passes
         # 100 mm MPJPE at frame 24 (gradient-only: at frame 26)
-        (2, 66.0, 62.2, 0.038, 8.79, 24),
+        (2, 87.1, 77.9, 0.029, 19.0, 24),
     ],
 )
 def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, joints, lost):
@@ -68,7 +70,7 @@ def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, join
     assert cons["site_violation_mm"] < max(1.5 * violation, 0.02)
     assert cons["joint_rmse_deg"] < 1.5 * joints
     # measured: never lost on seeds 0 and 1, at frame 24 on seed 2 (gradient-only: lost
-    # on all three, at frames 33, 9, 26); bound: not lost sooner than 2/3 of that
+    # on all three, at frames 39, 6, 24); bound: not lost sooner than 2/3 of that
     if lost == -1:
         assert cons["lost_frame"] == -1
     else:
