@@ -9,7 +9,8 @@ time:
   (with a known ``ground`` plane) whose height above the ground is at most
   ``on_height_m`` is in contact from this frame on. It is fixed where the contact began:
   its tracked position, dropped onto the ground plane when there is one.
-- **touch-down, the image test**: a free, armed site that passes a looser gate
+- **touch-down, the image test** (off by default, ``test_speed_m_s``): a free, armed site
+  that passes a looser gate
   (``test_speed_m_s``, ``test_height_m``) but not the one above — the tracked foot
   reaches its stance a little high or a little fast — is tried: the frame is solved with
   it (and the other such sites of its body) fixed on the ground below its tracked
@@ -19,7 +20,9 @@ time:
   by the lift-off test that stays slow and low (within ``on_speed_m_s`` and
   ``on_height_m``) is tried the same way, so that a lift-off the free solve invented
   (it moves a planted foot by 5-40 mm) is undone when the image prefers the contact.
-  This costs one more solve per candidate foot and frame.
+  This costs one more solve per candidate foot and frame. It made up for a tracker that
+  held the last pose as its prediction; with the constant-velocity prediction the
+  thresholds alone did better (``ContactOptions.test_speed_m_s``).
 - **lift-off**: in every frame the tracker also solves the frame without the contacts of
   each body in contact (a foot's heel and toe together); when that solution puts one of
   them more than ``off_height_m`` above the ground (without a ground: that far from its
@@ -40,7 +43,7 @@ time:
 - **re-arming**: a released site may touch down by the thresholds again only after it
   has been seen away from the ground (higher than ``arm_height_m``, or faster than
   ``arm_speed_m_s``), so a foot that just lifted is not planted again at once; until
-  then only the image test can plant it.
+  then only the image test (when on) can plant it.
 
 Speeds are in metres per second, from consecutive tracked frames and ``fps``.
 Every decision is in each frame's diagnostics (``contacts``, the sites in contact) and
@@ -86,8 +89,13 @@ class ContactOptions:
         Weight ``w_i`` (eq. 9) of each contact's fixed point.
     test_speed_m_s, test_height_m : float
         The image test's gate: an armed site at most this fast and this high (but not
-        within the touch-down thresholds) is tried; ``test_speed_m_s=None``: no image
-        test (the thresholds alone decide, and a released site waits to be re-armed).
+        within the touch-down thresholds) is tried; ``test_speed_m_s=None`` (the
+        default): no image test (the thresholds alone decide, and a released site waits
+        to be re-armed). 0.3 m/s and 4 cm turn it on. It was made for a tracker that held
+        the last pose as its prediction and reached each stance a little high; with the
+        constant-velocity prediction the thresholds alone did better on the walk's dev
+        seeds 0-9 (MPJPE median 10.1 against 11.7 mm, mean 13.2 against 18.1 mm, no run
+        lost against one; recall median 0.95).
     on_residual_ratio : float
         The image test keeps a contact when the leg's residual with it is at most this
         times the residual without it.
@@ -106,7 +114,7 @@ class ContactOptions:
     arm_speed_m_s: float = 0.3
     arm_height_m: float = 0.03
     weight: float = 1.0
-    test_speed_m_s: float | None = 0.3
+    test_speed_m_s: float | None = None
     test_height_m: float = 0.04
     on_residual_ratio: float = 1.03
     refine_points: bool = True

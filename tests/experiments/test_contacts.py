@@ -78,11 +78,13 @@ def test_the_walk_is_scored_with_its_intermittent_contacts(tmp_path, monkeypatch
 
 
 @pytest.mark.slow
-def test_the_image_test_finds_more_of_the_walks_stances():
+def test_the_thresholds_find_the_walks_stances():
     """Regression bar, walk seed 1, first 90 frames (dev seed; 640x480, 60 fps): the
-    automatic contacts with the image test against the thresholds alone. Measured: recall
-    0.783 against 0.681, precision 0.952 against 0.933, MPJPE 11.3 against 11.5 mm; bars
-    with a margin of about 0.04 in recall and precision and 15 % in MPJPE."""
+    automatic contacts by the default rule (thresholds, points refined while planted)
+    against the same with the image test on. Measured 2026-12-15 with the
+    constant-velocity prediction: recall 1.0 against 0.796, precision 0.958 against
+    0.923, MPJPE 5.11 against 22.3 mm (gradient-only 3.88, the true schedule 2.47 mm).
+    Bars: recall and precision 0.04 below the measured values, MPJPE 15 % above."""
     import geotrack
     import sim_scenes
     from experiments import methods as M
@@ -95,16 +97,16 @@ def test_the_image_test_finds_more_of_the_walks_stances():
     true = true_contacts(seq, sites)
     orig = M.contact_options
     got = {}
-    for name, changes in (("thresholds", {"test_speed_m_s": None}), ("image", {})):
+    for name, changes in (("thresholds", {}), ("image", {"test_speed_m_s": 0.3})):
         with pytest.MonkeyPatch.context() as mp:
             mp.setattr(M, "contact_options", lambda ctx, c=changes, **kw: orig(ctx, **c, **kw))
             r = run_method(seq, "estimated", model=model, progress=False)
         d = detection(true, detected_contacts(r.output.diagnostics, sites))
         got[name] = (d["recall"], d["precision"], r.summary["mpjpe_mm"])
-    recall, precision, mpjpe = got["image"]
-    assert recall >= 0.74 and recall > got["thresholds"][0]
-    assert precision >= 0.91
-    assert mpjpe <= 13.0
+    recall, precision, mpjpe = got["thresholds"]
+    assert recall >= 0.96 and recall > got["image"][0]
+    assert precision >= 0.92
+    assert mpjpe <= 5.9
 
 
 @pytest.mark.slow

@@ -114,7 +114,7 @@ def test_a_site_the_free_solve_keeps_low_stays_held():
 
 
 def test_a_slow_site_a_little_high_is_left_to_the_image_test():
-    opt = geotrack.ContactOptions(("heel",), FPS, GROUND)  # gate: 0.3 m/s, 4 cm
+    opt = geotrack.ContactOptions(("heel",), FPS, GROUND, test_speed_m_s=0.3)  # gate: 4 cm
     d = ContactDetector(opt)
     d.update(0, np.array([[0.1, 0.2, 0.03]]))  # 30 mm: above on_height_m, within the gate
     assert d.in_contact == ()
@@ -131,7 +131,7 @@ def test_a_slow_site_a_little_high_is_left_to_the_image_test():
 
 
 def test_a_released_site_that_stays_low_is_left_to_the_image_test():
-    opt = geotrack.ContactOptions(("heel",), FPS, GROUND)
+    opt = geotrack.ContactOptions(("heel",), FPS, GROUND, test_speed_m_s=0.3)
     d = ContactDetector(opt)
     d.update(0, np.zeros((1, 3)))
     d.lifted(1, {"heel": np.array([0.0, 0.0, 0.012])})  # released
@@ -178,9 +178,9 @@ def test_the_image_test_refuses_a_contact_the_image_contradicts(
         (dict(ground="floor"), "Plane or None"),
         (dict(on_height_m=0.05), "arm_height_m must be a number >= the touch-down"),
         (dict(weight=0.0), "weight"),
-        (dict(test_height_m=0.01), "test_height_m must be a number >= the touch-down"),
+        (dict(test_speed_m_s=0.3, test_height_m=0.01), "test_height_m must be a number >= the"),
         (dict(test_speed_m_s=0.1), "test_speed_m_s must be a number >= the touch-down"),
-        (dict(on_residual_ratio=0.0), "on_residual_ratio must be > 0"),
+        (dict(test_speed_m_s=0.3, on_residual_ratio=0.0), "on_residual_ratio must be > 0"),
     ],
 )
 def test_bad_options_say_what_is_wrong(kwargs, match):
