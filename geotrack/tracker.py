@@ -142,7 +142,12 @@ class TrackerOptions:
         walk's swinging leg moves up to 6 cm per frame, and holding the last pose lost it
         (gradient-only 36.6 → 8.0 mm with the prediction, lost runs 5/10 → 0/10; true
         contact schedule 12.3 → 5.3 mm); ski gradient-only 22.8 → 16.8 mm, constrained
-        14.1 → 15.2 mm; door and lift within ±8 %.
+        14.1 → 15.2 mm; door and lift within ±8 %. But joints the image barely sees keep
+        their last velocity and wander: on door-full (35 DOF, the person nearly still)
+        joint RMSE 0.93° → 4.7–7.1° (dev seeds 0–2). Set False for slow scenes with many
+        hidden joints. The last motion is extrapolated only after a frame that was not
+        LOST and kept its constraints, and a frame whose solve fails from the
+        extrapolation is solved again from the last pose.
     smoothing_sigma : float
         Gaussian pre-smoothing of each frame, pixels (full resolution).
     erosion_px : int
