@@ -1527,7 +1527,7 @@ def _robust_scale(a: np.ndarray, floor: float) -> float:
     return max(1.4826 * float(_median(a)), floor)
 
 
-def _huber_weights(r: np.ndarray, k: float, floor: float = 0.0) -> np.ndarray:
+def _huber_weights(r: np.ndarray, k: float, floor: float) -> np.ndarray:
     """IRLS weights ``min(1, kσ/|r|)`` with σ the robust scale (:func:`_robust_scale`)."""
     if len(r) == 0:
         return np.ones(0)
