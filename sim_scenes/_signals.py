@@ -11,11 +11,12 @@ temporary file, a command line prints one line) covers it too.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 from collections.abc import Iterator
 
-__all__ = ["Terminated", "terminate_raises", "stopped"]
+__all__ = ["Terminated", "terminate_raises", "interrupts_deferred", "stopped"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -43,6 +44,42 @@ def terminate_raises() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM until the block ends, then act on them as they would have
+    acted (raise KeyboardInterrupt / :class:`Terminated`, or end the process).
+
+    For code that is not safe to interrupt: a signal that lands inside ``zipfile``'s close
+    (in ``np.savez``) makes the close raise a ValueError of its own, which hides the
+    interrupt, and the half-closed archive prints a traceback when it is collected. Main
+    thread only (only it runs Python signal handlers); elsewhere the block runs unchanged.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = {}
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        handler = signal.getsignal(signum)
+        if handler is None or handler == signal.SIG_IGN:
+            continue  # not set from Python, or ignored: left as it is
+        previous[signum] = handler
+        signal.signal(signum, lambda n, frame: received.append(n))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(received):
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            else:
+                os.kill(os.getpid(), signum)  # the default action, now restored
 
 
 def stopped(stop: KeyboardInterrupt) -> tuple[str, int]:

@@ -32,6 +32,7 @@ from geotrack.errors import GeoTrackError
 from geotrack.io import file_mode
 from geotrack.prior import SurfacePrior
 from geotrack.surfaces import SiteConstraint
+from sim_scenes._signals import interrupts_deferred
 
 __all__ = ["Sequence", "FORMAT_VERSION", "atomic_write", "read_metadata", "stale_temporary_files"]
 
@@ -300,7 +301,8 @@ def atomic_write(path: Path, write) -> None:
     The file gets the mode a plain ``open`` would give (0666 less the umask: 0644 under
     the usual 022). The temporary file, ``.<name>.<pid>@<host>.<random>.tmp``, is removed
     on any exception, KeyboardInterrupt included; one a killed process leaves is found by
-    :func:`stale_temporary_files`.
+    :func:`stale_temporary_files`. Ctrl-C and SIGTERM wait for ``write`` to return (a
+    second or two for a large render), then leave no file.
     """
     path = Path(path)
     try:
@@ -315,8 +317,8 @@ def atomic_write(path: Path, write) -> None:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_BINARY, 0o600)
         except OSError as err:
             raise _unwritable(path, err) from err
-        with os.fdopen(fd, "wb") as f:
-            write(f)
+        with interrupts_deferred(), os.fdopen(fd, "wb") as f:
+            write(f)  # an interrupt is acted on when the write returns (then: no file)
         os.chmod(tmp, file_mode())
         os.replace(tmp, path)
     except BaseException:

@@ -189,6 +189,30 @@ def test_an_exception_while_writing_leaves_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
+@pytest.mark.parametrize("signum", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_a_write_waits_for_it_then_leaves_no_file(tmp_path, signum):
+    # A signal inside np.savez's ZipFile.close made the close raise a ValueError of its
+    # own (hiding the interrupt) and print a traceback when collected; now it waits.
+    import signal
+    import time
+
+    from sim_scenes._signals import terminate_raises
+
+    finished = []
+
+    def write(f):
+        os.kill(os.getpid(), getattr(signal, signum))
+        time.sleep(0.05)  # an undeferred handler would have raised by now
+        f.write(b"whole")
+        finished.append(True)
+
+    with terminate_raises(), pytest.raises(KeyboardInterrupt):
+        sequence.atomic_write(tmp_path / "f.bin", write)
+    assert finished == [True]
+    assert list(tmp_path.iterdir()) == []
+
+
 # A save slow enough to be signalled in the middle: 48 incompressible 640x480 frames
 # (~44 MB; zlib takes ~1 s on this machine).
 _SAVE_SCRIPT = """
