@@ -221,7 +221,8 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
     (``diverged``, ``constraint_far_at_q0``, ...) are kept as recorded. The status does not
     feed back into the tracking, so with the run's own options this gives the recorded
     status (a test checks it)."""
-    missing = [f"diag_{k}" for k in (*_RULE_FIELDS, "issues", "active_limits") if f"diag_{k}" not in frames]
+    needed = (*_RULE_FIELDS, "issues", "active_limits")
+    missing = [f"diag_{k}" for k in needed if f"diag_{k}" not in frames]
     if missing:
         raise GeoTrackError(
             f"the per-frame table has no {missing}: re-score only frames of the tracker's "

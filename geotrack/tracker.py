@@ -142,12 +142,26 @@ class TrackerOptions:
         walk's swinging leg moves up to 6 cm per frame, and holding the last pose lost it
         (gradient-only 36.6 → 8.0 mm with the prediction, lost runs 5/10 → 0/10; true
         contact schedule 12.3 → 5.3 mm); ski gradient-only 22.8 → 16.8 mm, constrained
-        14.1 → 15.2 mm; door and lift within ±8 %. But joints the image barely sees keep
-        their last velocity and wander: on door-full (35 DOF, the person nearly still)
-        joint RMSE 0.93° → 4.7–7.1° (dev seeds 0–2). Set False for slow scenes with many
-        hidden joints. The last motion is extrapolated only after a frame that was not
-        LOST and kept its constraints, and a frame whose solve fails from the
+        14.1 → 15.2 mm; door and lift within ±8 %. The last motion is extrapolated only
+        after a frame that was not LOST and kept its constraints, only in the coordinates
+        the image saw (``velocity_seen``), and a frame whose solve fails from the
         extrapolation is solved again from the last pose.
+    velocity_seen : bool
+        With ``constant_velocity``, hold (do not extrapolate) the coordinates the last
+        solve did not see: those whose share determined by the rows (image and
+        constraints), ``1 − μ (M⁻¹)_ii`` with M the normal matrix and μ its damping, is
+        below ``unseen_share`` (they are listed in ``FrameDiagnostics.unseen``). No row
+        corrects such a joint, so without this it keeps the velocity it last had: on
+        door-full (35 DOF, the person nearly still; the left hand hidden) the joint RMSE
+        was 4.7–7.1° against 0.93° holding every joint, and 0.56–0.67° with this (dev
+        seeds 0–2).
+    unseen_share : float
+        The share below which a coordinate is unseen (above). 0.1, chosen on dev seeds:
+        at 0.5 the walk's wrists, ankles and shoulder rotations counted as unseen while
+        its contacts were on (the constraint rows raise μ), and holding them lost a foot
+        (automatic contacts, seed 0: MPJPE 20.4 → 40.5 mm); at 0.1 the ski and the lift
+        track exactly as with every joint extrapolated, and door-full's hidden wrists
+        are still held.
     smoothing_sigma : float
         Gaussian pre-smoothing of each frame, pixels (full resolution).
     erosion_px : int
@@ -216,6 +230,8 @@ class TrackerOptions:
     huber_k: float = 4.0
     huber_min_sigma: float = 1.0 / (255.0 * math.sqrt(12.0))
     constant_velocity: bool = True
+    velocity_seen: bool = True
+    unseen_share: float = 0.1
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     point_stride: int = 1
@@ -404,6 +420,9 @@ class FrameDiagnostics:
     site_sensitivity_m : float, the same for the constrained sites (largest), metres
     contacts : tuple of str, sites held as contacts in this frame (automatic contacts,
         ``Tracker(contacts=...)``; empty without)
+    unseen : tuple of str, joints with a coordinate of which the last solve's rows (image
+        and constraints) determined a share ``1 − μ (M⁻¹)_ii`` below
+        ``TrackerOptions.unseen_share``: their pose is mostly the prediction's
     """
 
     iterations: int
@@ -425,6 +444,7 @@ class FrameDiagnostics:
     sensitivity_m: float = float("nan")
     site_sensitivity_m: float = float("nan")
     contacts: tuple = ()
+    unseen: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -980,6 +1000,8 @@ class Tracker:
         self.views = [_View(c, self.body, options, self.n_levels) for c in self.cameras]
         self.index = -1
         self._history: list[np.ndarray] = []  # the last two poses
+        #: per coordinate, the share of the last estimate its rows determined (_sensitivity)
+        self._seen = np.ones(self.body.n_dofs)
         #: the last change of pose is a motion (constant_velocity extrapolates it), and the
         #: constraints it was tracked under (Tracker._constraint_key)
         self._steady = True
@@ -1017,7 +1039,7 @@ class Tracker:
         q_prev = self._history[-1]
         q_pred = q_prev
         if opt.constant_velocity and len(self._history) >= 2 and self._steady:
-            q_pred = self.body.integrate(q_prev, self.body.difference(q_prev, self._history[-2]))
+            q_pred = self.body.integrate(q_prev, self._velocity())
         tpls, vis, used = [], [], []
         for view in self.views:
             tpl = view.template
@@ -1064,6 +1086,7 @@ class Tracker:
             sensitivity_m=fit["sensitivity"],
             site_sensitivity_m=fit["site_sensitivity"],
             contacts=self.contacts.in_contact if self.contacts is not None else (),
+            unseen=self._unseen(fit.get("seen")),
         )
         issues = frame_issues(diag, opt)
         status = frame_status(issues)
@@ -1090,6 +1113,7 @@ class Tracker:
         self._steady = status is not FrameStatus.LOST and key == self._key
         self._key = key
         self._push(q)
+        self._seen = fit.get("seen", np.zeros(self.body.n_dofs))  # a failed solve saw nothing
         self._logged = log_status(self.index, status, issues, self._logged)
         diag = dataclasses.replace(
             diag,
@@ -1278,6 +1302,21 @@ class Tracker:
     def _push(self, q) -> None:
         self._history = [*self._history[-1:], np.array(q)]
 
+    def _unseen(self, seen) -> tuple[str, ...]:
+        """Joints with a coordinate the rows determined less than ``unseen_share`` of (all,
+        when the solve failed)."""
+        weak = np.ones(self.body.n_dofs, bool) if seen is None else seen < self.opt.unseen_share
+        joints = dict.fromkeys(self._dof_joints[weak])
+        return tuple(self.body.joint_names[j] for j in joints)
+
+    def _velocity(self) -> np.ndarray:
+        """The last change of pose, zero in the coordinates the last frame's rows did not
+        see (``velocity_seen``)."""
+        v = self.body.difference(self._history[-1], self._history[-2])
+        if self.opt.velocity_seen:
+            v = np.where(self._seen >= self.opt.unseen_share, v, 0.0)
+        return v
+
     def _first(self, stacks, start) -> FrameResult:
         q = self.body.clip(self.q0)
         several = len(self.views) > 1
@@ -1397,7 +1436,7 @@ class Tracker:
         A_last = [block.matrix() for block in rows]
         out = self._evidence(stacks, tpls, q, M_pix, mu, A_last)
         rho_last = [block.rho for block in rows]
-        out.update(self._sensitivity(q, M, A_last, rho_last, jacp, out["sigma_r"]))
+        out.update(self._sensitivity(q, M, mu, A_last, rho_last, jacp, out["sigma_r"]))
         names = [self.body.joint_names[j] for j in self._dof_joints[active]]
         out.update(q=q, iterations=iterations, issues=[], active_limits=tuple(names))
         return out
@@ -1470,7 +1509,7 @@ class Tracker:
             pull_px=pull,
         )
 
-    def _sensitivity(self, q, M, A, rho, jacp, sigma_r) -> dict:
+    def _sensitivity(self, q, M, mu, A, rho, jacp, sigma_r) -> dict:
         """How far the residual left at the final pose could move the solution: for a
         point with Jacobian J the last step is ``J M⁻¹ Aᵀ ρ r``, and over every residual
         field with ``|r_i| ≤ σ`` (σ the robust residual scale) its largest value along an
@@ -1483,7 +1522,8 @@ class Tracker:
         try:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
-            return dict(sensitivity=float("nan"), site_sensitivity=float("nan"))
+            nan = float("nan")
+            return dict(sensitivity=nan, site_sensitivity=nan, seen=np.zeros(len(M)))
         blocks = [(s, A_v * rho_v[:, None]) for s, A_v, rho_v in zip(sigma_r, A, rho, strict=True)]
         seen = [(s, Aw) for s, Aw in blocks if not math.isnan(s)]
         blocks = seen or blocks
@@ -1499,7 +1539,11 @@ class Tracker:
         if self._now:
             _, jac = self.body.site_jacobians(q, [c.site for c in self._now])
             site = float(np.max(bound(jac)))
-        return dict(sensitivity=body, site_sensitivity=site)
+        # per coordinate, the share of it the rows (not the damping) determined:
+        # 1 − μ (M⁻¹)_ii, 0 where no row sees it (FrameDiagnostics.unseen, velocity_seen)
+        inv_diag = np.diag(scipy.linalg.cho_solve(factor, np.eye(len(M))))
+        seen = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
+        return dict(sensitivity=body, site_sensitivity=site, seen=seen)
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
         """Pixels a constrained site would move if the image alone took one more

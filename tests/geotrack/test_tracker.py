@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import geotrack
-from tests.geotrack.conftest import ARM_Q0, FREE_XML, look_at, render_clip
+from tests.geotrack.conftest import ARM_Q0, ARM_XML, FREE_XML, look_at, render_clip
 
 O = geotrack.TrackerOptions
 
@@ -202,6 +202,7 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         dict(brightness_gain_offset=False),
         dict(robust=False),
         dict(constant_velocity=False),
+        dict(velocity_seen=False),
         dict(huber_min_sigma=0.1),
         dict(pyramid_levels=1),
         dict(iterations=2),
@@ -220,6 +221,30 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         for kw in (dict(refresh_min_fraction=0.0), dict(template_refresh=False))
     )
     assert not np.array_equal(a, b)
+
+
+# The arm with one more joint whose body is 3 m above the hand, far out of view.
+GHOST_XML = ARM_XML.replace(
+    '<site name="palm" pos="0.08 -0.035 0"/>',
+    '<site name="palm" pos="0.08 -0.035 0"/>'
+    '<body name="ghost" pos="0 0 3"><joint name="ghost" type="hinge" axis="0 0 1"/>'
+    '<geom type="sphere" size="0.05" material="skin"/></body>',
+)
+
+
+def test_a_joint_the_image_does_not_see_is_reported_and_held(arm_camera, arm_clip):
+    frames, truth = arm_clip
+    body = geotrack.BodyModel.from_xml(GHOST_XML)
+    q0 = np.append(truth[0], 0.4)
+    with geotrack.Tracker(arm_camera, body, q0) as tracker:
+        results = [tracker.step(f) for f in frames[:6]]
+        seen = tracker._seen
+    # no pixel row touches the ghost's coordinate: the damping alone sets it (measured
+    # 1e-16); the arm's are seen (measured 0.84 for the small hand's roll, ≥ 0.97 else)
+    assert seen[5] < 1e-6 and np.all(seen[:5] > 0.5), seen
+    assert all(r.diagnostics.unseen == ("ghost",) for r in results[1:])
+    assert all(r.qpos[5] == 0.4 for r in results)  # held, never extrapolated
+    assert np.all(np.abs(results[-1].qpos[:5] - truth[5]) < 0.02)  # the arm is tracked
 
 
 @pytest.mark.parametrize(
