@@ -143,25 +143,24 @@ class TrackerOptions:
         (gradient-only 36.6 → 8.0 mm with the prediction, lost runs 5/10 → 0/10; true
         contact schedule 12.3 → 5.3 mm); ski gradient-only 22.8 → 16.8 mm, constrained
         14.1 → 15.2 mm; door and lift within ±8 %. The last motion is extrapolated only
-        after a frame that was not LOST and kept its constraints, only in the coordinates
-        the image saw (``velocity_seen``), and a frame whose solve fails from the
-        extrapolation is solved again from the last pose.
-    velocity_seen : bool
-        With ``constant_velocity``, hold (do not extrapolate) the coordinates the last
-        solve did not see: those whose share determined by the rows (image and
-        constraints), ``1 − μ (M⁻¹)_ii`` with M the normal matrix and μ its damping, is
-        below ``unseen_share`` (they are listed in ``FrameDiagnostics.unseen``). No row
-        corrects such a joint, so without this it keeps the velocity it last had: on
-        door-full (35 DOF, the person nearly still; the left hand hidden) the joint RMSE
-        was 4.7–7.1° against 0.93° holding every joint, and 0.56–0.67° with this (dev
-        seeds 0–2).
+        after a frame that was not LOST and kept its constraints, with the velocity of
+        unseen coordinates fading (``unseen_velocity``), and a frame whose solve fails
+        from the extrapolation is solved again from the last pose.
     unseen_share : float
-        The share below which a coordinate is unseen (above). 0.1, chosen on dev seeds:
-        at 0.5 the walk's wrists, ankles and shoulder rotations counted as unseen while
-        its contacts were on (the constraint rows raise μ), and holding them lost a foot
-        (automatic contacts, seed 0: MPJPE 20.4 → 40.5 mm); at 0.1 the ski and the lift
-        track exactly as with every joint extrapolated, and door-full's hidden wrists
-        are still held.
+        A coordinate of q is *unseen* in a frame when the rows of its solve (image and
+        constraints) determined less than this share of it, ``1 − μ (M⁻¹)_ii`` with M the
+        final normal matrix and μ its damping (0: no row touches it; 1: pinned down).
+        Unseen joints are listed in ``FrameDiagnostics.unseen``. 0.1, chosen on dev
+        seeds: at 0.5 the walk's wrists, ankles and shoulder rotations counted as unseen
+        while its contacts were on (the constraint rows raise μ).
+    unseen_velocity : float
+        With ``constant_velocity``, the factor on an unseen coordinate's last velocity:
+        no row corrects such a joint, so at 1 (every coordinate extrapolated alike) it
+        keeps the velocity it last had for ever. On door-full (35 DOF, the person nearly
+        still, the left hand hidden) that took the joint RMSE from 0.93° (holding every
+        joint) to 4.7–7.1°; at 0.5 (the velocity halves each frame it stays unseen) it is
+        0.89–1.25°, and at 0 (held at once) 0.62–0.81°, but 0 lost the ski at 320x240
+        (dev seed 1, 40 frames: MPJPE 33.7 → 83.0 mm), 0.5 did not (35.0 mm).
     smoothing_sigma : float
         Gaussian pre-smoothing of each frame, pixels (full resolution).
     erosion_px : int
@@ -230,8 +229,8 @@ class TrackerOptions:
     huber_k: float = 4.0
     huber_min_sigma: float = 1.0 / (255.0 * math.sqrt(12.0))
     constant_velocity: bool = True
-    velocity_seen: bool = True
     unseen_share: float = 0.1
+    unseen_velocity: float = 0.5
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     point_stride: int = 1
@@ -1310,12 +1309,11 @@ class Tracker:
         return tuple(self.body.joint_names[j] for j in joints)
 
     def _velocity(self) -> np.ndarray:
-        """The last change of pose, zero in the coordinates the last frame's rows did not
-        see (``velocity_seen``)."""
+        """The last change of pose, times ``unseen_velocity`` in the coordinates the last
+        frame's rows did not see."""
         v = self.body.difference(self._history[-1], self._history[-2])
-        if self.opt.velocity_seen:
-            v = np.where(self._seen >= self.opt.unseen_share, v, 0.0)
-        return v
+        unseen = self._seen < self.opt.unseen_share
+        return np.where(unseen, self.opt.unseen_velocity * v, v)
 
     def _first(self, stacks, start) -> FrameResult:
         q = self.body.clip(self.q0)
@@ -1540,7 +1538,7 @@ class Tracker:
             _, jac = self.body.site_jacobians(q, [c.site for c in self._now])
             site = float(np.max(bound(jac)))
         # per coordinate, the share of it the rows (not the damping) determined:
-        # 1 − μ (M⁻¹)_ii, 0 where no row sees it (FrameDiagnostics.unseen, velocity_seen)
+        # 1 − μ (M⁻¹)_ii, 0 where no row sees it (FrameDiagnostics.unseen; unseen_velocity)
         inv_diag = np.diag(scipy.linalg.cho_solve(factor, np.eye(len(M))))
         seen = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
         return dict(sensitivity=body, site_sensitivity=site, seen=seen)

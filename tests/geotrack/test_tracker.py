@@ -202,7 +202,7 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         dict(brightness_gain_offset=False),
         dict(robust=False),
         dict(constant_velocity=False),
-        dict(velocity_seen=False),
+        dict(unseen_velocity=1.0),
         dict(huber_min_sigma=0.1),
         dict(pyramid_levels=1),
         dict(iterations=2),
@@ -243,8 +243,20 @@ def test_a_joint_the_image_does_not_see_is_reported_and_held(arm_camera, arm_cli
     # 1e-16); the arm's are seen (measured 0.84 for the small hand's roll, ≥ 0.97 else)
     assert seen[5] < 1e-6 and np.all(seen[:5] > 0.5), seen
     assert all(r.diagnostics.unseen == ("ghost",) for r in results[1:])
-    assert all(r.qpos[5] == 0.4 for r in results)  # held, never extrapolated
+    assert all(r.qpos[5] == 0.4 for r in results)  # never moved
     assert np.all(np.abs(results[-1].qpos[:5] - truth[5]) < 0.02)  # the arm is tracked
+
+
+@pytest.mark.parametrize("factor", [0.0, 0.5, 1.0])
+def test_an_unseen_coordinates_velocity_is_scaled_by_unseen_velocity(arm_camera, factor):
+    body = geotrack.BodyModel.from_xml(GHOST_XML)
+    q0 = np.append(ARM_Q0, 0.4)
+    options = O(unseen_velocity=factor)
+    with geotrack.Tracker(arm_camera, body, q0, options=options) as tracker:
+        tracker._history = [q0, body.integrate(q0, np.full(6, 0.01))]
+        tracker._seen = np.array([1.0, 0.9, 0.5, 0.2, 0.1, 0.09])  # the last one unseen
+        v = tracker._velocity()
+    np.testing.assert_allclose(v, [0.01] * 5 + [0.01 * factor], atol=1e-12)
 
 
 @pytest.mark.parametrize(
