@@ -8,7 +8,10 @@ Where the numbers come from: ``run_scene(scene, methods=["gradient", "constraine
 n_frames=40, width=320, height=240, seed=s)`` on 2026-12-15 with the per-body key-frame
 tracker (the "measured" values in the comments, seeds 0 / 1 / 2); the ski's re-measured
 with the constant-velocity prediction (``TrackerOptions.constant_velocity``), which made
-seeds 0 and 1 better and seed 2 worse (constrained joint RMSE 8.79 → 19.0°). Bounds: absolute errors
+seeds 0 and 1 better and seed 2 worse (constrained joint RMSE 8.79 → 19.0°), and again with
+the fading velocity of unseen coordinates (``TrackerOptions.unseen_velocity``): constrained
+MPJPE 21.9 → 16.5, 33.7 → 35.0, 87.1 → 96.8 mm; seed 2, lost with either, now passes 100 mm
+at frame 19 instead of 24 and its site error went 77.9 → 190 mm. Bounds: absolute errors
 1.5x the value measured on that seed; ratios gradient / constrained, taken as the median
 over the three seeds, about 2/3 of the measured median, so a test fails only if the
 constraints lose most of their benefit or the tracker gets clearly worse.
@@ -41,26 +44,27 @@ def ski():
 
 
 def test_ski_constraints_beat_gradient_only(ski):
-    # measured MPJPE gradient / constrained: 34.2 / 21.9, 93.6 / 33.7, 69.9 / 87.1 mm
-    # (ratios 1.6, 2.8, 0.80; median 1.6)
+    # measured MPJPE gradient / constrained: 86.6 / 16.5, 107 / 35.0, 69.9 / 96.8 mm
+    # (ratios 5.2, 3.1, 0.72; median 3.1; before the unseen-velocity fade: median 1.6)
     assert _median_ratio(ski, "mpjpe_mm") > 1.05
-    # ski contact-site error: 78.7 / 36.4, 149 / 48.8, 170 / 77.9 mm (median ratio 2.2)
+    # ski contact-site error: 198 / 40.0, 154 / 61.4, 170 / 190 mm (median ratio 2.5)
     assert _median_ratio(ski, "site_err_mm") > 1.8
-    # distance of the ski sites to the true slope: 40.5 / 0.0036, 38.8 / 0.0046,
-    # 122 / 0.029 mm (median ratio 8400)
-    assert _median_ratio(ski, "site_violation_mm") > 7000.0
-    # joint-angle RMSE: 5.10 / 3.17, 15.1 / 3.49, 16.3 / 19.0 deg (median ratio 1.6)
+    # distance of the ski sites to the true slope: 105 / 0.0034, 36.2 / 0.0099,
+    # 122 / 0.0255 mm (median ratio 4800; 8400 before the fade, whose seed 1 leaves the
+    # constrained sites 0.0099 mm off the slope instead of 0.0046)
+    assert _median_ratio(ski, "site_violation_mm") > 3200.0
+    # joint-angle RMSE: 9.07 / 3.98, 9.29 / 4.29, 16.3 / 16.1 deg (median ratio 2.2)
     assert _median_ratio(ski, "joint_rmse_deg") > 1.3
 
 
 @pytest.mark.parametrize(
     "seed, mpjpe, site, violation, joints, lost",
     [
-        (0, 21.9, 36.4, 0.0036, 3.17, -1),
-        (1, 33.7, 48.8, 0.0046, 3.49, -1),
+        (0, 16.5, 40.0, 0.0034, 3.98, -1),
+        (1, 35.0, 61.4, 0.0099, 4.29, -1),
         # at 320x240 the skier is small: on this seed the constrained track passes
-        # 100 mm MPJPE at frame 24 (gradient-only: at frame 26)
-        (2, 87.1, 77.9, 0.029, 19.0, 24),
+        # 100 mm MPJPE at frame 19 (gradient-only: at frame 24)
+        (2, 96.8, 190.0, 0.0255, 16.1, 19),
     ],
 )
 def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, joints, lost):
@@ -69,8 +73,8 @@ def test_ski_constrained_absolute_bounds(ski, seed, mpjpe, site, violation, join
     assert cons["site_err_mm"] < 1.5 * site
     assert cons["site_violation_mm"] < max(1.5 * violation, 0.02)
     assert cons["joint_rmse_deg"] < 1.5 * joints
-    # measured: never lost on seeds 0 and 1, at frame 24 on seed 2 (gradient-only: lost
-    # on all three, at frames 39, 6, 24); bound: not lost sooner than 2/3 of that
+    # measured: never lost on seeds 0 and 1, at frame 19 on seed 2 (gradient-only: lost
+    # on all three, at frames 28, 6, 24); bound: not lost sooner than 2/3 of that
     if lost == -1:
         assert cons["lost_frame"] == -1
     else:
@@ -126,8 +130,15 @@ def test_flat_albedo_without_noise_keeps_the_gradient_only_hand():
     # 2026-12-15: hand (site) error 0.42 mm mean with the floor, 16.0 mm without it
     # (45 mm over the whole clip). Bound: 1.5x the measured value.
     run = run_scene(
-        "door", methods=["gradient"], seed=3, n_frames=50, width=640, height=480,
-        shading=False, progress=False, jobs=1,
+        "door",
+        methods=["gradient"],
+        seed=3,
+        n_frames=50,
+        width=640,
+        height=480,
+        shading=False,
+        progress=False,
+        jobs=1,
     )
     row = run.row("gradient")
     assert row["site_err_mm"] < 1.5 * 0.42

@@ -202,7 +202,7 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
         dict(brightness_gain_offset=False),
         dict(robust=False),
         dict(constant_velocity=False),
-        dict(unseen_velocity=1.0),
+        dict(unseen_share=0.9),  # the hand's roll (share 0.84) counts as unseen
         dict(huber_min_sigma=0.1),
         dict(pyramid_levels=1),
         dict(iterations=2),
