@@ -1523,8 +1523,8 @@ class Tracker:
             nan = float("nan")
             return dict(sensitivity=nan, site_sensitivity=nan, seen=np.zeros(len(M)))
         blocks = [(s, A_v * rho_v[:, None]) for s, A_v, rho_v in zip(sigma_r, A, rho, strict=True)]
-        seen = [(s, Aw) for s, Aw in blocks if not math.isnan(s)]
-        blocks = seen or blocks
+        with_points = [(s, Aw) for s, Aw in blocks if not math.isnan(s)]
+        blocks = with_points or blocks
 
         def bound(J):  # (k, 3, n) -> (k,)
             X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)  # (n, 3k)
@@ -1540,8 +1540,8 @@ class Tracker:
         # per coordinate, the share of it the rows (not the damping) determined:
         # 1 − μ (M⁻¹)_ii, 0 where no row sees it (FrameDiagnostics.unseen; unseen_velocity)
         inv_diag = np.diag(scipy.linalg.cho_solve(factor, np.eye(len(M))))
-        seen = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
-        return dict(sensitivity=body, site_sensitivity=site, seen=seen)
+        share = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
+        return dict(sensitivity=body, site_sensitivity=site, seen=share)
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
         """Pixels a constrained site would move if the image alone took one more

@@ -232,7 +232,7 @@ GHOST_XML = ARM_XML.replace(
 )
 
 
-def test_a_joint_the_image_does_not_see_is_reported_and_held(arm_camera, arm_clip):
+def test_a_joint_the_image_does_not_see_is_reported(arm_camera, arm_clip):
     frames, truth = arm_clip
     body = geotrack.BodyModel.from_xml(GHOST_XML)
     q0 = np.append(truth[0], 0.4)
@@ -243,7 +243,7 @@ def test_a_joint_the_image_does_not_see_is_reported_and_held(arm_camera, arm_cli
     # 1e-16); the arm's are seen (measured 0.84 for the small hand's roll, ≥ 0.97 else)
     assert seen[5] < 1e-6 and np.all(seen[:5] > 0.5), seen
     assert all(r.diagnostics.unseen == ("ghost",) for r in results[1:])
-    assert all(r.qpos[5] == 0.4 for r in results)  # never moved
+    assert all(r.qpos[5] == 0.4 for r in results)  # no row moves it (its fade: below)
     assert np.all(np.abs(results[-1].qpos[:5] - truth[5]) < 0.02)  # the arm is tracked
 
 
