@@ -288,8 +288,11 @@ def umeyama(src, dst, *, with_scale: bool) -> tuple[np.ndarray, np.ndarray, floa
     Raises
     ------
     ValueError
-        If fewer than two singular values of ``Σ`` exceed machine epsilon (evo's test): the
-        points are collinear or all equal and the rotation is not determined.
+        If fewer than two singular values of ``Σ`` exceed the rank tolerance of
+        ``numpy.linalg.matrix_rank`` (σ_max · n · eps): the points are collinear or all
+        equal and the rotation is not determined. (evo compares with eps alone, which on
+        collinear points is decided by rounding: σ₂ came out 4e-16 on one machine, below
+        eps on another.)
     """
     src, dst = _same_shape(src, dst, "src", "dst")
     if src.ndim != 2 or src.shape[1] != 3:
@@ -297,7 +300,7 @@ def umeyama(src, dst, *, with_scale: bool) -> tuple[np.ndarray, np.ndarray, floa
     mu_s, mu_d = src.mean(0), dst.mean(0)
     xs, xd = src - mu_s, dst - mu_d
     u, d, vt = np.linalg.svd(xd.T @ xs / len(src))  # eq. 38
-    if np.count_nonzero(d > np.finfo(float).eps) < 2:
+    if np.count_nonzero(d > d[0] * max(src.shape) * np.finfo(float).eps) < 2:
         raise ValueError(
             "umeyama: degenerate point sets (collinear or all equal); the alignment is not "
             "determined — use a trajectory that moves in at least two directions"

@@ -170,12 +170,27 @@ def write_checksums(out: Path, under: str) -> Path:
     return write_text(out / "SHA256SUMS", "\n".join(lines) + "\n")
 
 
+def _cpu() -> dict:
+    """The CPU's model and vector extensions, from /proc/cpuinfo where there is one. The
+    same versions on another machine gave other numbers (README, *Reference environment*);
+    the software renderer (llvmpipe) and the BLAS choose code paths by the vector unit."""
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        return {}
+    fields = dict(line.split(":", 1) for line in lines if ":" in line)
+    fields = {k.strip(): v.strip() for k, v in fields.items()}
+    vector = sorted(f for f in fields.get("flags", "").split() if f.startswith(("avx", "fma")))
+    return {"cpu_model": fields.get("model name"), "cpu_vector": vector}
+
+
 def _machine() -> dict:
     return {
         "platform": platform.platform(),
         "machine": platform.machine(),
         "processor": platform.processor(),
         "cpu_count": os.cpu_count(),
+        **_cpu(),
         "node": platform.node(),
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
     }

@@ -158,6 +158,8 @@ def render(
             seq = Sequence.load(path)
         except GeoTrackError as err:  # damaged, truncated, empty or an older format
             log.warning("re-rendering: cached sequence %s is unreadable (%s)", path, err)
+    if seq is None:
+        _scene.check_reference_mujoco()
     if seq is None and n_cameras > 1:
         # the first camera is the one-camera render (from the cache when it is there)
         single = render(base, **same)

@@ -14,6 +14,7 @@ environment, exposing
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import logging
 from dataclasses import dataclass, field
@@ -40,7 +41,37 @@ __all__ = [
     "check_smooth",
     "first_valid",
     "check_params",
+    "REFERENCE_MUJOCO",
+    "check_reference_mujoco",
 ]
+
+#: The MuJoCo version the registered scenes' seeds are defined with (``constraints.txt``
+#: pins it). A seed's scene depends on it: the door's reach is solved clear of the door
+#: with MuJoCo's geom distances, and a seed whose first draw fails a check takes the next
+#: draw. With MuJoCo 4.2.0 the door's joints move by 13-14 mrad (seeds 1 and 100) and seed
+#: 0 becomes another opening (its first draw passes there and failed with 4.0.1); the lift,
+#: ski and walk are unchanged (tests/sim_scenes/reference_scenes.json).
+REFERENCE_MUJOCO = "4.0.1"
+
+
+@functools.lru_cache(maxsize=1)
+def check_reference_mujoco() -> bool:
+    """Log a warning (once per process) when this MuJoCo is not :data:`REFERENCE_MUJOCO`:
+    a registered scene's seed may then be another scene than the one ``results/`` was made
+    from. True when it is the reference."""
+    import mujoco  # after the backend was chosen (above)
+
+    if mujoco.__version__ == REFERENCE_MUJOCO:
+        return True
+    _log.warning(
+        "MuJoCo %s is not the version the scenes' seeds are defined with (%s): a seed may "
+        "give another scene than results/ was made from; install the pinned versions with "
+        "pip install -c constraints.txt -e .",
+        mujoco.__version__,
+        REFERENCE_MUJOCO,
+    )
+    return False
+
 
 #: Image rows of the scenes' default resolution, at which their texture scale is set.
 REFERENCE_HEIGHT = 480
