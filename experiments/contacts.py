@@ -13,6 +13,18 @@ Four trackers per seed, all the default tracker (TrackerOptions()):
 - ``automatic``: the contacts found during tracking from the prior alone
   (``geotrack.ContactOptions``; the ``estimated`` method of ``experiments.methods``).
 
+``--decompose`` adds two hybrids that say where ``automatic`` loses against ``schedule``
+(:func:`hybrid_constraints`; they read the truth, so they are diagnostics, not trackers):
+
+- ``found-timing``: the contacts ``automatic`` found (its frames), each fixed at the true
+  point of the stance it overlaps most;
+- ``found-points``: the true stances (their frames), each fixed where the ``automatic``
+  track held the site during it.
+
+and, on the ``automatic`` row, how far its stance points are from the true ones
+(``stance_point_err_mm``, median over the stances found) and the part of that along the
+first camera's viewing ray (``stance_point_depth_mm``).
+
 Per run: MPJPE (mm, mean over frames; bodies a tracked joint moves), foot skating (the
 estimated motion of a site during a true stance, mm/frame, mean), and for ``automatic`` the
 contact detection against the true stance phases: precision and recall over (site, frame)
@@ -44,6 +56,8 @@ __all__ = [
     "detected_contacts",
     "detection",
     "always_on",
+    "hybrid_constraints",
+    "stance_points",
     "run_seed",
     "main",
 ]
@@ -142,9 +156,70 @@ def always_on(seq, model) -> tuple:
     return tuple(geotrack.SiteConstraint(s, opt.ground, opt.weight) for s in opt.sites)
 
 
-def run_seed(seq, *, progress: bool = False) -> tuple[list[dict], dict]:
-    """Every tracker of :data:`TRACKERS` on ``seq``: summary rows, and the true and
-    detected contacts (site -> (T,) bool) of the automatic run."""
+def _site_track(model, qpos, site) -> np.ndarray:
+    return np.array([model.site_positions(q, [site])[0] for q in qpos])
+
+
+def hybrid_constraints(seq, model, found: dict, auto_qpos) -> dict[str, tuple]:
+    """The two hybrids of ``--decompose`` (module docstring): name -> the constraints of
+    ``seq`` rebuilt from the true stances (``seq.constraints``, FixedPoints with ``active``
+    masks) and the automatic run's contacts ``found`` (site -> (T,) bool) and track
+    ``auto_qpos``. A found contact that overlaps no true stance takes the true point of the
+    stance nearest to it in time."""
+    t = len(seq.qpos)
+    stances = [c for c in seq.constraints if c.site in found]
+    found_timing, found_points = [], []
+    for c in stances:  # true frames, the automatic track's point
+        mask = np.ones(t, bool) if c.active is None else np.asarray(c.active[:t], bool)
+        held = mask & found[c.site]
+        frames = held if held.any() else mask
+        point = _site_track(model, auto_qpos[frames], c.site).mean(axis=0)
+        found_points.append(dataclasses.replace(c, surface=geotrack.FixedPoint(point)))
+    for site, det in found.items():  # found frames, the true point
+        own = [c for c in stances if c.site == site]
+        if not own:
+            continue
+        for a, b in _runs(det):
+            mask = np.zeros(t, bool)
+            mask[a : b + 1] = True
+
+            def closeness(c, a=a, b=b, mask=mask):
+                active = np.ones(t, bool) if c.active is None else np.asarray(c.active[:t])
+                frames = np.flatnonzero(active)
+                gap = min(abs(frames - a).min(), abs(frames - b).min()) if len(frames) else t
+                return (int(np.sum(active & mask)), -gap)
+
+            best = max(own, key=closeness)
+            found_timing.append(dataclasses.replace(best, active=mask))
+    return {"found-timing": tuple(found_timing), "found-points": tuple(found_points)}
+
+
+def stance_points(seq, model, true: dict, found: dict, auto_qpos) -> dict:
+    """How far the automatic track held each site from its true position over the frames
+    of a true stance it found (mm, median over those stances), and the part of that along
+    the first camera's viewing ray."""
+    centre = -seq.camera.R.T @ seq.camera.t
+    err, depth = [], []
+    for site in true:
+        mine = _site_track(model, auto_qpos, site)
+        gt = _site_track(model, seq.qpos, site)
+        for a, b in _runs(true[site] & found[site]):
+            e = mine[a : b + 1].mean(axis=0) - gt[a : b + 1].mean(axis=0)
+            ray = gt[a : b + 1].mean(axis=0) - centre
+            err.append(np.linalg.norm(e))
+            depth.append(abs(e @ ray) / np.linalg.norm(ray))
+    if not err:
+        return {"stance_point_err_mm": float("nan"), "stance_point_depth_mm": float("nan")}
+    return {
+        "stance_point_err_mm": 1e3 * float(np.median(err)),
+        "stance_point_depth_mm": 1e3 * float(np.median(depth)),
+    }
+
+
+def run_seed(seq, *, progress: bool = False, decompose: bool = False) -> tuple[list[dict], dict]:
+    """Every tracker of :data:`TRACKERS` on ``seq`` (and with ``decompose`` the hybrids of
+    :func:`hybrid_constraints`): summary rows, and the true and detected contacts
+    (site -> (T,) bool) of the automatic run."""
     model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
     truth = E.truth_of(seq, model)
     ground = always_on(seq, model)
@@ -163,6 +238,16 @@ def run_seed(seq, *, progress: bool = False) -> tuple[list[dict], dict]:
         "automatic": run_method(seq, "estimated", model=model, truth=truth, progress=progress),
     }
     found = detected_contacts(runs["automatic"].output.diagnostics, sites)
+    auto_qpos = np.asarray(runs["automatic"].output.qpos)
+    if decompose:
+        for name, cons in hybrid_constraints(seq, model, found, auto_qpos).items():
+            runs[name] = run_method(
+                dataclasses.replace(seq, constraints=cons),
+                "constrained",
+                model=model,
+                truth=truth,
+                progress=progress,
+            )
     rows = []
     for name, r in runs.items():
         row = {
@@ -175,6 +260,7 @@ def run_seed(seq, *, progress: bool = False) -> tuple[list[dict], dict]:
         }
         if name == "automatic":
             row.update(detection(true, found))
+            row.update(stance_points(seq, model, true, found, auto_qpos))
         rows.append(row)
     return rows, {"true": true, "found": found}
 
@@ -210,6 +296,11 @@ def parser() -> Parser:
     p.add_argument("--frames", type=positive_int, default=None, help="clip length")
     p.add_argument("--out", default=None, help="CSV of the results (written at the end)")
     p.add_argument("--png", default=None, help="contact timeline of the first seed")
+    p.add_argument(
+        "--decompose",
+        action="store_true",
+        help="also the hybrids found-timing and found-points (where automatic loses)",
+    )
     return p
 
 
@@ -219,7 +310,7 @@ def run_all(args) -> int:
     rows = []
     for seed in args.seeds:
         seq = sim_scenes.render(args.scene, seed=seed, n_frames=args.frames)
-        seed_rows, contacts = run_seed(seq)
+        seed_rows, contacts = run_seed(seq, decompose=args.decompose)
         for row in seed_rows:
             rows.append({"scene": args.scene, "seed": seed, **row})
             extra = ""
@@ -227,10 +318,12 @@ def run_all(args) -> int:
                 extra = (
                     f"; contacts precision {row['precision']:.3f} recall {row['recall']:.3f}, "
                     f"latency on {row['touchdown_latency_frames']:+.0f} / off "
-                    f"{row['liftoff_latency_frames']:+.0f} frames"
+                    f"{row['liftoff_latency_frames']:+.0f} frames; stance points "
+                    f"{row['stance_point_err_mm']:.1f} mm off "
+                    f"({row['stance_point_depth_mm']:.1f} along the viewing ray)"
                 )
             print(
-                f"{args.scene} seed {seed} {row['tracker']:>9}: MPJPE {row['mpjpe_mm']:.1f} mm, "
+                f"{args.scene} seed {seed} {row['tracker']:>12}: MPJPE {row['mpjpe_mm']:.1f} mm, "
                 f"skating {row['skating_mm_per_frame']:.2f} mm/frame, {row['status']}{extra}",
                 flush=True,
             )

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from experiments.contacts import detected_contacts, detection, true_contacts
+from experiments.contacts import (
+    detected_contacts,
+    detection,
+    hybrid_constraints,
+    stance_points,
+    true_contacts,
+)
 
 
 def _mask(t, *runs):
@@ -47,6 +53,69 @@ def test_detected_contacts_reads_the_diagnostics_column():
     got = detected_contacts(diag, ["heel", "toe"])
     np.testing.assert_array_equal(got["heel"], [True, False, False])
     np.testing.assert_array_equal(got["toe"], [True, False, True])
+
+
+class _LineModel:
+    """A body whose site ``heel`` is at (q[0], 0, 0)."""
+
+    def site_positions(self, q, sites):
+        return np.array([[q[0], 0.0, 0.0] for _ in sites])
+
+
+def _walk_like(t=30):
+    import dataclasses
+
+    import geotrack
+
+    qpos = np.zeros((t, 1))
+    qpos[:, 0] = np.arange(t) * 0.01  # the site moves 1 cm per frame ...
+    qpos[5:15, 0] = 0.05  # ... but rests at 5 cm in frames 5-14
+    qpos[20:28, 0] = 0.20  # and at 20 cm in frames 20-27
+    stances = (
+        geotrack.SiteConstraint(
+            "heel", geotrack.FixedPoint([0.05, 0, 0]), active=_mask(t, (5, 14))
+        ),
+        geotrack.SiteConstraint(
+            "heel", geotrack.FixedPoint([0.20, 0, 0]), active=_mask(t, (20, 27))
+        ),
+    )
+    # looking along +x from (-2, 0, 0): camera z = world x
+    axes = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    k = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
+    camera = geotrack.Camera(k, axes, np.array([0.0, 0.0, 2.0]), 640, 480)
+
+    @dataclasses.dataclass
+    class Seq:
+        qpos: np.ndarray
+        constraints: tuple
+        camera: object
+
+    return Seq(qpos, stances, camera)
+
+
+def test_the_hybrids_swap_the_timing_and_the_points():
+    seq, model = _walk_like(), _LineModel()
+    found = {"heel": _mask(30, (6, 16), (2, 3))}  # late, long, and a false contact early
+    auto = seq.qpos.copy()
+    auto[5:17, 0] = 0.07  # the automatic track held the heel 2 cm off
+    hy = hybrid_constraints(seq, model, found, auto)
+    # found timing, true points: the found runs, each at the point of the stance it
+    # overlaps (the false contact at frames 2-3 takes the nearest stance's point)
+    timing = sorted(hy["found-timing"], key=lambda c: np.flatnonzero(c.active)[0])
+    np.testing.assert_array_equal(timing[0].active, _mask(30, (2, 3)))
+    np.testing.assert_array_equal(timing[1].active, _mask(30, (6, 16)))
+    assert [c.surface.point[0] for c in timing] == [0.05, 0.05]
+    # true timing, found points: the true stances, at the automatic track's mean over the
+    # frames it held them (the second stance was never found: the track there)
+    points = hy["found-points"]
+    np.testing.assert_array_equal(points[0].active, seq.constraints[0].active)
+    assert points[0].surface.point[0] == pytest.approx(0.07)
+    assert points[1].surface.point[0] == pytest.approx(0.20)
+    # stance points: 2 cm off, all of it along the viewing ray of a camera on the x axis
+    true = true_contacts(seq, ["heel"])
+    sp = stance_points(seq, model, true, found, auto)
+    assert sp["stance_point_err_mm"] == pytest.approx(20.0)
+    assert sp["stance_point_depth_mm"] == pytest.approx(20.0)
 
 
 def test_the_walk_is_scored_with_its_intermittent_contacts(tmp_path, monkeypatch):

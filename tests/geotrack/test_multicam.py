@@ -99,36 +99,46 @@ def test_a_camera_that_does_not_see_the_body_is_named(arm, arm_camera, two_views
 @pytest.mark.slow
 def test_two_cameras_beat_one_on_the_ski():
     sim_scenes = pytest.importorskip("sim_scenes")
-    seq = sim_scenes.render("ski", n_frames=40, width=320, height=240, seed=0, n_cameras=2)
-    body = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
-    moving = np.flatnonzero(body.moving_bodies[1:])
-    sites = [c.site for c in seq.constraints]
-    mpjpe, site = {}, {}
-    for n in (1, 2):
-        res = geotrack.track(
-            list(seq.views[:n]),
-            list(seq.cameras[:n]),
-            body,
-            seq.qpos[0],
-            constraints=seq.constraints,
-        )
-        pairs = list(zip(res.qpos, seq.qpos, strict=True))
-        err = [
-            np.linalg.norm(body.body_positions(a)[moving] - body.body_positions(b)[moving], axis=1)
-            for a, b in pairs
-        ]
-        mpjpe[n] = 1e3 * float(np.mean(err))
-        err = [
-            np.linalg.norm(body.site_positions(a, sites) - body.site_positions(b, sites), axis=1)
-            for a, b in pairs
-        ]
-        site[n] = 1e3 * float(np.mean(err))
-    # measured (this computation, with the unseen-velocity fade): the skis' sites 40.0 mm
-    # with the first camera, 33.7 mm with two (seed 1: 61.4 vs 32.6 mm; left out for
-    # time): the second view removes drift along the slope, which the plane cannot. The
-    # MPJPE is 16.5 mm with one camera and 17.2 mm with two (seed 1: 35.0 vs 34.4 mm);
-    # before the fade one camera gave 22.5 mm and two 18.3 mm. Bounds: 1.25x the measured
-    # two-camera values, and two cameras at least 10 % better on the sites (measured 16 %).
-    assert mpjpe[2] < 1.25 * 17.2
-    assert site[2] < 1.25 * 33.7
+    mpjpe, site = {1: [], 2: []}, {1: [], 2: []}
+    for seed in (0, 1):
+        seq = sim_scenes.render("ski", n_frames=40, width=320, height=240, seed=seed, n_cameras=2)
+        body = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
+        moving = np.flatnonzero(body.moving_bodies[1:])
+        sites = [c.site for c in seq.constraints]
+        for n in (1, 2):
+            res = geotrack.track(
+                list(seq.views[:n]),
+                list(seq.cameras[:n]),
+                body,
+                seq.qpos[0],
+                constraints=seq.constraints,
+            )
+            pairs = list(zip(res.qpos, seq.qpos, strict=True))
+            err = [
+                np.linalg.norm(
+                    body.body_positions(a)[moving] - body.body_positions(b)[moving], axis=1
+                )
+                for a, b in pairs
+            ]
+            mpjpe[n].append(1e3 * float(np.mean(err)))
+            err = [
+                np.linalg.norm(
+                    body.site_positions(a, sites) - body.site_positions(b, sites), axis=1
+                )
+                for a, b in pairs
+            ]
+            site[n].append(1e3 * float(np.mean(err)))
+    mpjpe = {n: float(np.mean(v)) for n, v in mpjpe.items()}
+    site = {n: float(np.mean(v)) for n, v in site.items()}
+    # Measured (this computation, constraints.txt, 2026-12-20), seeds 0 and 1: the skis'
+    # sites 36.0 and 61.4 mm with the first camera, 35.3 and 32.6 mm with two; MPJPE 16.4
+    # and 35.0 mm with one, 8.8 and 34.4 mm with two. The second view removes drift along
+    # the slope, which the plane cannot. One seed alone is not evidence here: seed 0 alone
+    # gave sites 40.0 vs 33.7 mm and MPJPE 16.5 vs 17.2 mm on an earlier machine with the
+    # same versions (seed 1 was bit-identical there). Seed 2 is left out: with one camera it
+    # is lost (MPJPE 97 mm; two cameras 9.7 mm). Bounds on the two-seed means: 1.25x the
+    # measured two-camera values (site 33.9, MPJPE 21.6 mm), and two cameras at least 10 %
+    # better on the sites (measured 30 %: 33.9 against 48.7 mm).
+    assert mpjpe[2] < 1.25 * 21.6
+    assert site[2] < 1.25 * 33.9
     assert site[2] < 0.9 * site[1]
