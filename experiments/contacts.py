@@ -1,6 +1,6 @@
 """Issue 11, item 2: contacts that start and stop (the ``walk`` scene), found automatically.
 
-    python -m experiments.contacts [--scene walk] [--seeds 0-4] [--frames N]
+    python -m experiments.contacts [--scene walk] [--seeds 0-4] [--frames N] [--cameras N]
         [--out results/contacts/walk.csv] [--png results/contacts/walk_timeline.png]
 
 Four trackers per seed, all the default tracker (TrackerOptions()):
@@ -294,6 +294,9 @@ def parser() -> Parser:
     p.add_argument("--scene", default="walk")
     p.add_argument("--seeds", type=seed_list, default=[0], help="e.g. 0-4 or 100,101")
     p.add_argument("--frames", type=positive_int, default=None, help="clip length")
+    p.add_argument(
+        "--cameras", type=positive_int, default=1, help="cameras (1-4), every tracker uses all"
+    )
     p.add_argument("--out", default=None, help="CSV of the results (written at the end)")
     p.add_argument("--png", default=None, help="contact timeline of the first seed")
     p.add_argument(
@@ -309,10 +312,10 @@ def run_all(args) -> int:
     check_files(args.out, args.png)
     rows = []
     for seed in args.seeds:
-        seq = sim_scenes.render(args.scene, seed=seed, n_frames=args.frames)
+        seq = sim_scenes.render(args.scene, seed=seed, n_frames=args.frames, n_cameras=args.cameras)
         seed_rows, contacts = run_seed(seq, decompose=args.decompose)
         for row in seed_rows:
-            rows.append({"scene": args.scene, "seed": seed, **row})
+            rows.append({"scene": args.scene, "seed": seed, "cameras": args.cameras, **row})
             extra = ""
             if row["tracker"] == "automatic":
                 extra = (
