@@ -207,8 +207,14 @@ def test_a_signal_during_a_write_waits_for_it_then_leaves_no_file(tmp_path, sign
         f.write(b"whole")
         finished.append(True)
 
-    with terminate_raises(), pytest.raises(KeyboardInterrupt):
-        sequence.atomic_write(tmp_path / "f.bin", write)
+    # Python's own Ctrl-C handler, even when the test runner was started with SIGINT ignored
+    # (a background job: the signal would then do nothing, and the test would fail)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with terminate_raises(), pytest.raises(KeyboardInterrupt):
+            sequence.atomic_write(tmp_path / "f.bin", write)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert finished == [True]
     assert list(tmp_path.iterdir()) == []
 
