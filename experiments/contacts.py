@@ -71,7 +71,7 @@ def true_contacts(seq, sites) -> dict[str, np.ndarray]:
     out = {s: np.zeros(t, bool) for s in sites}
     for c in seq.constraints:
         if c.site in out:
-            out[c.site] |= np.ones(t, bool) if c.active is None else c.active[:t]
+            out[c.site] |= c.active_frames(t)
     return out
 
 
@@ -170,7 +170,7 @@ def hybrid_constraints(seq, model, found: dict, auto_qpos) -> dict[str, tuple]:
     stances = [c for c in seq.constraints if c.site in found]
     found_timing, found_points = [], []
     for c in stances:  # true frames, the automatic track's point
-        mask = np.ones(t, bool) if c.active is None else np.asarray(c.active[:t], bool)
+        mask = c.active_frames(t)
         held = mask & found[c.site]
         frames = held if held.any() else mask
         point = _site_track(model, auto_qpos[frames], c.site).mean(axis=0)
@@ -179,18 +179,15 @@ def hybrid_constraints(seq, model, found: dict, auto_qpos) -> dict[str, tuple]:
         own = [c for c in stances if c.site == site]
         if not own:
             continue
+        frames = [np.flatnonzero(c.active_frames(t)) for c in own]
         for a, b in _runs(det):
             mask = np.zeros(t, bool)
             mask[a : b + 1] = True
-
-            def closeness(c, a=a, b=b, mask=mask):
-                active = np.ones(t, bool) if c.active is None else np.asarray(c.active[:t])
-                frames = np.flatnonzero(active)
-                gap = min(abs(frames - a).min(), abs(frames - b).min()) if len(frames) else t
-                return (int(np.sum(active & mask)), -gap)
-
-            best = max(own, key=closeness)
-            found_timing.append(dataclasses.replace(best, active=mask))
+            # the stance overlapping the run most; among none, the nearest in time
+            overlap = [np.count_nonzero((f >= a) & (f <= b)) for f in frames]
+            gap = [np.abs(f - (a + b) / 2).min() if len(f) else t for f in frames]
+            best = max(range(len(own)), key=lambda k: (overlap[k], -gap[k]))
+            found_timing.append(dataclasses.replace(own[best], active=mask))
     return {"found-timing": tuple(found_timing), "found-points": tuple(found_points)}
 
 
@@ -198,7 +195,7 @@ def stance_points(seq, model, true: dict, found: dict, auto_qpos) -> dict:
     """How far the automatic track held each site from its true position over the frames
     of a true stance it found (mm, median over those stances), and the part of that along
     the first camera's viewing ray."""
-    centre = -seq.camera.R.T @ seq.camera.t
+    centre = seq.camera.center
     err, depth = [], []
     for site in true:
         mine = _site_track(model, auto_qpos, site)

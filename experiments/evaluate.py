@@ -79,10 +79,7 @@ def _schedule(cons, t: int):
     holds in every frame."""
     if all(c.active is None for c in cons):
         return None
-    return [
-        (np.ones(t, bool) if c.active is None else np.asarray(c.active[:t], bool), c.surface)
-        for c in cons
-    ]
+    return [(c.active_frames(t), c.surface) for c in cons]
 
 
 def _scheduled_site(est, true, schedule) -> dict:

@@ -378,6 +378,11 @@ class SiteConstraint:
             )
         return bool(self.active[frame])
 
+    def active_frames(self, n: int) -> np.ndarray:
+        """(n,) bool: the frames 0..n-1 in which the constraint holds (a copy of the first
+        ``n`` of ``active``; all True when ``active`` is None)."""
+        return np.ones(n, bool) if self.active is None else self.active[:n].copy()
+
     def to_dict(self) -> dict:
         d = {"site": self.site, "surface": locus_to_dict(self.surface), "weight": self.weight}
         if self.active is not None:

@@ -195,6 +195,12 @@ def test_intermittent_constraint_schedule_is_checked_and_kept():
     assert [c.is_active(t) for t in range(3)] == [True, False, True]
     with pytest.raises(geotrack.GeoTrackError, match="covers 3 frames"):
         c.is_active(3)
+    frames = c.active_frames(2)
+    np.testing.assert_array_equal(frames, [True, False])
+    frames[:] = True  # a copy: the schedule stays as given
+    np.testing.assert_array_equal(c.active, [True, False, True])
+    always = geotrack.SiteConstraint("heel", geotrack.FixedPoint((0, 0, 0)))
+    np.testing.assert_array_equal(always.active_frames(3), [True, True, True])
     back = geotrack.SiteConstraint.from_dict(c.to_dict())
     np.testing.assert_array_equal(back.active, c.active)
     with pytest.raises(geotrack.GeoTrackError, match="1-D array of bools"):
