@@ -164,7 +164,15 @@ class TrackerOptions:
     smoothing_sigma : float
         Gaussian pre-smoothing of each frame, pixels (full resolution).
     erosion_px : int
-        Pixels eroded from each geom's mask near silhouettes before taking model pixels.
+        Pixels of the model render (made every ``stride``-th image pixel) eroded from each
+        geom's mask near silhouettes before taking model pixels, at least.
+    edge_margin_px : float
+        Keep model points this many image pixels (full resolution) from every silhouette
+        and geom boundary: the widest render erosion within it (``erosion_radius``), at
+        least ``erosion_px``. A body that would keep fewer than ``min_body_points`` pixels
+        keeps the widest margin that leaves it that many. 3 px, about the reach of the
+        smoothing and gradient kernels (2σ + 1); chosen on dev seeds (docs/tracker.md,
+        *The edge margin*). 0: the erosion is ``erosion_px`` render pixels alone.
     point_stride : int
         Take every ``point_stride``-th model pixel in rows and columns (at least).
     max_points : int
@@ -233,6 +241,7 @@ class TrackerOptions:
     unseen_velocity: float = 0.5
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
+    edge_margin_px: float = 3.0
     point_stride: int = 1
     max_points: int = 6000
     min_body_points: int = 100
@@ -271,6 +280,12 @@ class TrackerOptions:
             elif not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
                 raise GeoTrackError(f"TrackerOptions.{f.name} must be a number >= 0; got {v!r}")
 
+    def erosion_radius(self, stride: int) -> int:
+        """The widest erosion, in pixels of a model render made every ``stride``-th image
+        pixel, that keeps model points ``edge_margin_px`` image pixels from the edges
+        without exceeding it; at least ``erosion_px``."""
+        return max(self.erosion_px, math.floor(self.edge_margin_px / stride))
+
     @classmethod
     def legacy(cls, **changes) -> TrackerOptions:
         """The default tracker as first landed: one reference from frame 0, extended where
@@ -286,6 +301,7 @@ class TrackerOptions:
             pyramid_levels=3,
             constant_velocity=False,
             huber_min_sigma=0.0,
+            edge_margin_px=0.0,
         )
         base.update(changes)
         return cls(**base)
@@ -304,6 +320,7 @@ class TrackerOptions:
             constant_velocity=False,
             smoothing_sigma=2.0,
             erosion_px=1,
+            edge_margin_px=0.0,
             min_body_points=0,
             bounded_solve=False,
         )
@@ -654,6 +671,7 @@ class _View:
         self.key_rot = np.tile(np.eye(3), (nbody, 1, 1))
         self.n_first = 0
         self._grid = 1  # thinning grid (render pixels)
+        self.erosion = opt.erosion_px  # render pixels (choose_resolution)
         self._view = None  # (qpos, render at qpos)
 
     def close(self) -> None:
@@ -690,6 +708,7 @@ class _View:
                 stride = int(np.clip(finest, max(1, -(-overall // 2)), overall))
                 stride = max(stride, opt.point_stride)
         self.stride = stride
+        self.erosion = opt.erosion_radius(stride)
         self.rcam = stride_camera(self.camera, stride)
         self.renderer.set_camera(self.rcam)
         # the grid, in render pixels, that thins the whole model to about max_points
@@ -698,8 +717,25 @@ class _View:
     def render(self, q):
         if self._view is None or not np.array_equal(self._view[0], q):
             geom, depth = self.renderer.geoms_and_depth(q)
-            self._view = (np.array(q), geom, depth, eroded_labels(geom, self.opt.erosion_px))
+            self._view = (np.array(q), geom, depth, self._eroded(geom))
         return self._view[1:]
+
+    def _eroded(self, geom) -> np.ndarray:
+        """Model pixels kept off the edges (``TrackerOptions.edge_margin_px``): per body,
+        the widest erosion up to ``self.erosion`` render pixels that still leaves the body
+        ``min_body_points`` pixels, and at least ``erosion_px``."""
+        opt = self.opt
+        lo = opt.erosion_px
+        if self.erosion <= lo:
+            return eroded_labels(geom, lo)
+        nbody = self.body.model.nbody
+        bid = np.where(geom >= 0, self.body.model.geom_bodyid[np.maximum(geom, 0)], -1)
+        keep = eroded_labels(geom, lo)
+        for r in range(lo + 1, self.erosion + 1):
+            k = eroded_labels(geom, r)
+            enough = np.bincount(bid[k], minlength=nbody) >= opt.min_body_points
+            keep = np.where(enough[np.maximum(bid, 0)] & (bid >= 0), k, keep)
+        return keep
 
     def select(self, q, bodies=None) -> tuple[ModelPoints, np.ndarray, np.ndarray]:
         """Model points at ``q`` (optionally only on ``bodies``, a (nbody,) bool mask),

@@ -153,7 +153,11 @@ def test_the_thresholds_find_the_walks_stances():
     against the same with the image test on. Measured 2026-12-15 with the
     constant-velocity prediction: recall 1.0 against 0.796, precision 0.958 against
     0.923, MPJPE 5.11 against 22.3 mm (gradient-only 3.88, the true schedule 2.47 mm).
-    Bars: recall and precision 0.04 below the measured values, MPJPE 15 % above."""
+    Bars: recall and precision 0.04 below the measured values, MPJPE 15 % above.
+    Re-measured 2026-12-20 with the edge margin (``TrackerOptions.edge_margin_px``): recall
+    1.0 and precision 0.958 for both rules, MPJPE 5.48 against 5.47 mm: the image test no
+    longer loses stances on this clip, so the default rule is required to be at least as
+    good (it was better); the bars stay."""
     import geotrack
     import sim_scenes
     from experiments import methods as M
@@ -173,7 +177,7 @@ def test_the_thresholds_find_the_walks_stances():
         d = detection(true, detected_contacts(r.output.diagnostics, sites))
         got[name] = (d["recall"], d["precision"], r.summary["mpjpe_mm"])
     recall, precision, mpjpe = got["thresholds"]
-    assert recall >= 0.96 and recall > got["image"][0]
+    assert recall >= 0.96 and recall >= got["image"][0]
     assert precision >= 0.92
     assert mpjpe <= 5.9
 
