@@ -734,7 +734,7 @@ class _View:
         for r in range(lo + 1, self.erosion + 1):
             k = eroded_labels(geom, r)
             enough = np.bincount(bid[k], minlength=nbody) >= opt.min_body_points
-            keep = np.where(enough[np.maximum(bid, 0)] & (bid >= 0), k, keep)
+            keep = np.where(enough[np.maximum(bid, 0)], k, keep)  # both False off the model
         return keep
 
     def select(self, q, bodies=None) -> tuple[ModelPoints, np.ndarray, np.ndarray]:
