@@ -219,8 +219,8 @@ class TrackerOptions:
         the body origins (mean) or a constrained site by more than this, metres (see
         ``FrameDiagnostics.sensitivity_m``). 5 mm, chosen on the dev clips (door and ski,
         seeds 0-4, 640x480). Over the robustness matrix (dev seeds, every cell) it flags
-        99.9 % of the ski's frames off by > 20 mm (depth along the slope), but also 66 %
-        of its frames within 5 mm and 3.2 % of the door's. No bound separates the two on
+        all but two of the ski's frames off by > 20 mm (depth along the slope), but also
+        66 % of its frames within 5 mm and 0.5 % of the door's. No bound separates the two on
         the ski (README, "The bound of weakly_determined, swept"). Set it to the accuracy
         your application needs.
     """
