@@ -297,21 +297,36 @@ def umeyama(src, dst, *, with_scale: bool) -> tuple[np.ndarray, np.ndarray, floa
     src, dst = _same_shape(src, dst, "src", "dst")
     if src.ndim != 2 or src.shape[1] != 3:
         raise ValueError(f"src and dst must have shape (n, 3); got {src.shape}")
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    xs, xd = src - mu_s, dst - mu_d
-    u, d, vt = np.linalg.svd(xd.T @ xs / len(src))  # eq. 38
+    rot, trans, scale, d = _umeyama(src, dst, with_scale)
     if np.count_nonzero(d > d[0] * max(src.shape) * np.finfo(float).eps) < 2:
         raise ValueError(
             "umeyama: degenerate point sets (collinear or all equal); the alignment is not "
             "determined — use a trajectory that moves in at least two directions"
         )
+    return rot, trans, scale
+
+
+def _umeyama(src, dst, with_scale: bool):
+    """:func:`umeyama`'s transform and the singular values of ``Σ``, without the rank check.
+
+    With fewer than two non-zero singular values the rotation is not unique, but every
+    optimal one maps ``src`` to the same points: collinear ``src`` along ``a`` is mapped
+    through ``R a = u₁`` alone (the first column of ``U``, whatever the others are), and with
+    ``Σ = 0`` the scale is 0. So the aligned points, and the error left, are still the least
+    squares optimum (Sim(3)); an all-equal ``src`` gives a NaN scale."""
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    xs, xd = src - mu_s, dst - mu_d
+    u, d, vt = np.linalg.svd(xd.T @ xs / len(src))  # eq. 38
     sign = np.ones(3)
     if np.linalg.det(u) * np.linalg.det(vt) < 0:  # eq. 43
         sign[-1] = -1.0
     rot = u @ np.diag(sign) @ vt  # eq. 40
     var_s = np.mean(np.sum(xs**2, axis=1))  # eq. 36
-    scale = float(np.sum(d * sign) / var_s) if with_scale else 1.0  # eq. 42
-    return rot, mu_d - scale * rot @ mu_s, scale  # eq. 41
+    if not with_scale:
+        scale = 1.0
+    else:
+        scale = float(np.sum(d * sign) / var_s) if var_s > 0 else np.nan  # eq. 42
+    return rot, mu_d - scale * rot @ mu_s, scale, d  # eq. 41
 
 
 def procrustes_mpjpe_mm(est, true) -> np.ndarray:
@@ -320,18 +335,20 @@ def procrustes_mpjpe_mm(est, true) -> np.ndarray:
     Parameters
     ----------
     est, true : ndarray of shape (T, J, 3)
-        Joint centres, metres; J ≥ 3 not all collinear.
+        Joint centres, metres. A frame whose joints are collinear (an arm held straight on
+        its limit) is scored too: the rotation about the line is not determined, but the
+        aligned points are (:func:`_umeyama`).
 
     Returns
     -------
     ndarray of shape (T,)
-        NaN for frames with non-finite positions.
+        NaN for frames with non-finite positions, or whose estimated joints all coincide.
     """
     est, true = _positions(est, true)
     ok = np.all(np.isfinite(est), axis=(1, 2)) & np.all(np.isfinite(true), axis=(1, 2))
     aligned = np.full_like(est, np.nan)
     for i in np.flatnonzero(ok):
-        rot, trans, scale = umeyama(est[i], true[i], with_scale=True)
+        rot, trans, scale, _ = _umeyama(est[i], true[i], with_scale=True)
         aligned[i] = scale * est[i] @ rot.T + trans
     return mpjpe_mm(aligned, true)
 

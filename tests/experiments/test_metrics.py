@@ -109,6 +109,31 @@ def test_procrustes_never_reflects():
     assert m.procrustes_mpjpe_mm(mirrored, true)[0] > 1.0
 
 
+def test_procrustes_scores_collinear_joints_at_the_optimum():
+    """An arm held straight on its limit puts shoulder, elbow and wrist on one line: the
+    rotation about it is free, the error is not (the bench's right-arm study hit this)."""
+    from scipy.optimize import minimize
+    from scipy.spatial.transform import Rotation
+
+    true = np.array([[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.45, 0.2, 0.05]])  # bent elbow
+    straight = np.array([[0.1, 0.2, 0.3], [0.1, 0.5, 0.3], [0.1, 0.75, 0.3]])  # on a line
+    got = m.procrustes_mpjpe_mm(straight[None], true[None])[0]
+
+    def aligned(x):  # rotation vector, scale, translation
+        return x[3] * Rotation.from_rotvec(x[:3]).apply(straight) + x[4:]
+
+    rng = np.random.default_rng(0)
+    starts = [np.r_[rng.normal(size=3), 1.0, 0.0, 0.0, 0.0] for _ in range(5)]
+    fits = [minimize(lambda x: np.sum((aligned(x) - true) ** 2), x0, tol=1e-12) for x0 in starts]
+    best = min(fits, key=lambda f: f.fun).x
+    want = 1000 * np.mean(np.linalg.norm(aligned(best) - true, axis=1))
+    assert np.isfinite(got) and got > 1.0  # the bend cannot be aligned away
+    np.testing.assert_allclose(got, want, rtol=1e-5)
+    with pytest.raises(ValueError, match="degenerate"):
+        m.umeyama(straight, true, with_scale=True)  # the transform itself stays undetermined
+    assert np.isnan(m.procrustes_mpjpe_mm(np.zeros((1, 3, 3)), true[None])[0])
+
+
 def test_site_error_components_one_plane_and_a_curve():
     true = np.zeros((2, 3))
     est = np.array([[0.003, 0.0, 0.004], [0.0, 0.0, 0.0]])
