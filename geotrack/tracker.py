@@ -173,6 +173,11 @@ class TrackerOptions:
         keeps the widest margin that leaves it that many. 3 px, about the reach of the
         smoothing and gradient kernels (2σ + 1); chosen on dev seeds (docs/tracker.md,
         *The edge margin*). 0: the erosion is ``erosion_px`` render pixels alone.
+    edge_keep_share : float
+        Nor may the margin take more than ``1 − edge_keep_share`` of a body's pixels (those
+        eroded by ``erosion_px``): a part a few pixels wide — a foot seen from the side —
+        keeps the edges that show how it rolls. 0.6, chosen on the walk's dev seeds
+        (docs/tracker.md, *The edge margin*); 0: no floor but ``min_body_points``.
     point_stride : int
         Take every ``point_stride``-th model pixel in rows and columns (at least).
     max_points : int
@@ -242,6 +247,7 @@ class TrackerOptions:
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     edge_margin_px: float = 3.0
+    edge_keep_share: float = 0.6
     point_stride: int = 1
     max_points: int = 6000
     min_body_points: int = 100
@@ -277,6 +283,9 @@ class TrackerOptions:
                     raise GeoTrackError(
                         f"TrackerOptions.{f.name} must be a number > 0 (inf: never); got {v!r}"
                     )
+            elif f.name == "edge_keep_share":
+                if not (isinstance(v, int | float) and 0 <= v <= 1):
+                    raise GeoTrackError(f"TrackerOptions.{f.name} must be in [0, 1]; got {v!r}")
             elif not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
                 raise GeoTrackError(f"TrackerOptions.{f.name} must be a number >= 0; got {v!r}")
 
@@ -723,7 +732,8 @@ class _View:
     def _eroded(self, geom) -> np.ndarray:
         """Model pixels kept off the edges (``TrackerOptions.edge_margin_px``): per body,
         the widest erosion up to ``self.erosion`` render pixels that still leaves the body
-        ``min_body_points`` pixels, and at least ``erosion_px``."""
+        ``min_body_points`` pixels and ``edge_keep_share`` of those it keeps at
+        ``erosion_px``, and at least ``erosion_px``."""
         opt = self.opt
         lo = opt.erosion_px
         if self.erosion <= lo:
@@ -731,9 +741,12 @@ class _View:
         nbody = self.body.model.nbody
         bid = np.where(geom >= 0, self.body.model.geom_bodyid[np.maximum(geom, 0)], -1)
         keep = eroded_labels(geom, lo)
+        need = np.maximum(
+            opt.min_body_points, opt.edge_keep_share * np.bincount(bid[keep], minlength=nbody)
+        )
         for r in range(lo + 1, self.erosion + 1):
             k = eroded_labels(geom, r)
-            enough = np.bincount(bid[k], minlength=nbody) >= opt.min_body_points
+            enough = np.bincount(bid[k], minlength=nbody) >= need
             keep = np.where(enough[np.maximum(bid, 0)], k, keep)  # both False off the model
         return keep
 

@@ -224,7 +224,9 @@ def test_each_component_switches_alone(arm, arm_camera, arm_clip):
     assert not np.array_equal(a, b)
 
 
-@pytest.mark.parametrize(("margin", "stride", "radius"), [(3, 1, 3), (3, 2, 1), (3, 3, 1), (0, 1, 1)])
+@pytest.mark.parametrize(
+    ("margin", "stride", "radius"), [(3, 1, 3), (3, 2, 1), (3, 3, 1), (0, 1, 1)]
+)
 def test_the_edge_margin_is_in_image_pixels(margin, stride, radius):
     # the widest render erosion within edge_margin_px image pixels, at least erosion_px
     assert O(edge_margin_px=margin).erosion_radius(stride) == radius
@@ -243,6 +245,22 @@ def test_a_small_body_keeps_min_body_points_inside_the_edge_margin(arm, arm_came
     keep = view._eroded(geom)
     assert keep[8:42, 8:42].all() and keep[5:45, 5:45].sum() == 34 * 34
     assert keep[11:17, 61:67].all() and keep[10:18, 60:68].sum() == 6 * 6
+
+
+def test_a_thin_body_keeps_its_edges(arm, arm_camera):
+    from geotrack.tracker import _View
+
+    opt = O(edge_margin_px=3.0, min_body_points=30, edge_keep_share=0.6)
+    view = _View(arm_camera, arm, opt, 3)
+    view.erosion = opt.erosion_radius(1)
+    upper = arm.model.geom("upper").id
+    geom = np.full((60, 80), -1, np.int32)
+    geom[20:30, 10:50] = upper  # 40 x 10 px: 1 px leaves 38 x 8 = 304, 2 px 216, 3 px 136
+    keep = view._eroded(geom)
+    assert keep.sum() == 36 * 6 and keep[22:28, 12:48].all()  # 216 >= 0.6 * 304 > 136
+    assert O(edge_keep_share=0.0).edge_keep_share == 0.0
+    with pytest.raises(geotrack.GeoTrackError, match="edge_keep_share must be in"):
+        O(edge_keep_share=1.5)
 
 
 # The arm with one more joint whose body is 3 m above the hand, far out of view.
