@@ -175,9 +175,11 @@ class TrackerOptions:
         *The edge margin*). 0: the erosion is ``erosion_px`` render pixels alone.
     edge_keep_share : float
         Nor may the margin take more than ``1 − edge_keep_share`` of a body's pixels (those
-        eroded by ``erosion_px``): a part a few pixels wide — a foot seen from the side —
-        keeps the edges that show how it rolls. 0.6, chosen on the walk's dev seeds
-        (docs/tracker.md, *The edge margin*); 0: no floor but ``min_body_points``.
+        eroded by ``erosion_px``), so that a part a few pixels wide — a foot seen from the
+        side — keeps the edges that show how it rolls. 0 (off): on the dev seeds 0.6 helped
+        the walk (MPJPE mean 7.8 → 6.0 mm) but not the lift, the ski or the automatic
+        contacts (docs/tracker.md, *The share floor*). Try it for thin parts a few pixels
+        wide.
     point_stride : int
         Take every ``point_stride``-th model pixel in rows and columns (at least).
     max_points : int
@@ -247,7 +249,7 @@ class TrackerOptions:
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     edge_margin_px: float = 3.0
-    edge_keep_share: float = 0.6
+    edge_keep_share: float = 0.0
     point_stride: int = 1
     max_points: int = 6000
     min_body_points: int = 100

@@ -258,7 +258,8 @@ def test_a_thin_body_keeps_its_edges(arm, arm_camera):
     geom[20:30, 10:50] = upper  # 40 x 10 px: 1 px leaves 38 x 8 = 304, 2 px 216, 3 px 136
     keep = view._eroded(geom)
     assert keep.sum() == 36 * 6 and keep[22:28, 12:48].all()  # 216 >= 0.6 * 304 > 136
-    assert O(edge_keep_share=0.0).edge_keep_share == 0.0
+    view.opt = O(edge_margin_px=3.0, min_body_points=30)  # the default: no share floor
+    assert view._eroded(geom).sum() == 34 * 4
     with pytest.raises(geotrack.GeoTrackError, match="edge_keep_share must be in"):
         O(edge_keep_share=1.5)
 
