@@ -740,6 +740,16 @@ class _View:
         lo = opt.erosion_px
         if self.erosion <= lo:
             return eroded_labels(geom, lo)
+        out = np.zeros(geom.shape, bool)
+        x, y, w, h = cv2.boundingRect((geom >= 0).view(np.uint8))
+        if not (w and h):
+            return out
+        # the same result in the box around the model (padded so that its edge is
+        # background, as beyond the image's edge): the model covers a few % of a frame
+        H, W = geom.shape
+        pad = self.erosion + 1
+        box = np.s_[max(y - pad, 0) : min(y + h + pad, H), max(x - pad, 0) : min(x + w + pad, W)]
+        geom = geom[box]
         nbody = self.body.model.nbody
         bid = np.where(geom >= 0, self.body.model.geom_bodyid[np.maximum(geom, 0)], -1)
         keep = eroded_labels(geom, lo)
@@ -750,7 +760,8 @@ class _View:
             k = eroded_labels(geom, r)
             enough = np.bincount(bid[k], minlength=nbody) >= need
             keep = np.where(enough[np.maximum(bid, 0)], k, keep)  # both False off the model
-        return keep
+        out[box] = keep
+        return out
 
     def select(self, q, bodies=None) -> tuple[ModelPoints, np.ndarray, np.ndarray]:
         """Model points at ``q`` (optionally only on ``bodies``, a (nbody,) bool mask),

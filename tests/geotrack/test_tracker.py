@@ -260,6 +260,12 @@ def test_a_thin_body_keeps_its_edges(arm, arm_camera):
     assert keep.sum() == 36 * 6 and keep[22:28, 12:48].all()  # 216 >= 0.6 * 304 > 136
     view.opt = O(edge_margin_px=3.0, min_body_points=30)  # the default: no share floor
     assert view._eroded(geom).sum() == 34 * 4
+    # the image's edge counts as background (the margin is computed in a box around the
+    # model, padded): a body in the corner keeps 3 px from the image's edge too
+    geom = np.full((60, 80), -1, np.int32)
+    geom[0:20, 0:30] = upper
+    keep = view._eroded(geom)
+    assert keep.sum() == 14 * 24 and keep[3:17, 3:27].all()
     with pytest.raises(geotrack.GeoTrackError, match="edge_keep_share must be in"):
         O(edge_keep_share=1.5)
 
