@@ -176,10 +176,11 @@ class TrackerOptions:
     edge_keep_share : float
         Nor may the margin take more than ``1 − edge_keep_share`` of a body's pixels (those
         eroded by ``erosion_px``), so that a part a few pixels wide — a foot seen from the
-        side — keeps the edges that show how it rolls. 0 (off): on the dev seeds 0.6 helped
-        the walk (MPJPE mean 7.8 → 6.0 mm) but not the lift, the ski or the automatic
-        contacts (docs/tracker.md, *The share floor*). Try it for thin parts a few pixels
-        wide.
+        side — keeps the edges that show how it rolls. 0 (off). On the walk's dev seeds 0.6
+        takes the true schedule's MPJPE from 7.8 to 6.0 mm (mean) and the automatic
+        contacts' from 20.1 to 9.5 mm (median), at small costs on the lift and on short
+        test clips; not yet the default (docs/tracker.md, *The share floor*). Use it for a
+        body whose parts are a few pixels wide.
     point_stride : int
         Take every ``point_stride``-th model pixel in rows and columns (at least).
     max_points : int
