@@ -70,7 +70,7 @@ from geotrack.validation import (
     check_view_frames,
     view_frames,
 )
-from geotrack.visibility import ModelPoints, ModelRenderer, eroded_labels, stride_camera
+from geotrack.visibility import ModelPoints, ModelRenderer, eroded_labels, labels_box, stride_camera
 
 __all__ = [
     "TrackerOptions",
@@ -742,17 +742,15 @@ class _View:
         if self.erosion <= lo:
             return eroded_labels(geom, lo)
         out = np.zeros(geom.shape, bool)
-        x, y, w, h = cv2.boundingRect((geom >= 0).view(np.uint8))
-        if not (w and h):
-            return out
         # the same result in the box around the model (padded so that its edge is
         # background, as beyond the image's edge): the model covers a few % of a frame
-        H, W = geom.shape
-        pad = self.erosion + 1
-        box = np.s_[max(y - pad, 0) : min(y + h + pad, H), max(x - pad, 0) : min(x + w + pad, W)]
+        box = labels_box(geom, self.erosion + 1)
+        if box is None:
+            return out
         geom = geom[box]
         nbody = self.body.model.nbody
-        bid = np.where(geom >= 0, self.body.model.geom_bodyid[np.maximum(geom, 0)], -1)
+        body = self.body.model.geom_bodyid[np.maximum(geom, 0)]  # any body off the model
+        bid = np.where(geom >= 0, body, -1)
         keep = eroded_labels(geom, lo)
         need = np.maximum(
             opt.min_body_points, opt.edge_keep_share * np.bincount(bid[keep], minlength=nbody)
@@ -760,7 +758,7 @@ class _View:
         for r in range(lo + 1, self.erosion + 1):
             k = eroded_labels(geom, r)
             enough = np.bincount(bid[k], minlength=nbody) >= need
-            keep = np.where(enough[np.maximum(bid, 0)], k, keep)  # both False off the model
+            keep = np.where(enough[body], k, keep)  # both False off the model
         out[box] = keep
         return out
 

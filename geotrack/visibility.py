@@ -298,6 +298,16 @@ def stride_camera(camera: Camera, stride: int) -> Camera:
     return Camera(K, camera.R, camera.t, w, h)
 
 
+def labels_box(labels: np.ndarray, pad: int):
+    """The (rows, columns) slices of the box around the pixels with a label ≥ 0, grown by
+    ``pad`` pixels and clipped to the image; None when no pixel has one."""
+    x, y, w, h = cv2.boundingRect((labels >= 0).view(np.uint8))
+    if not (w and h):
+        return None
+    H, W = labels.shape
+    return np.s_[max(y - pad, 0) : min(y + h + pad, H), max(x - pad, 0) : min(x + w + pad, W)]
+
+
 def eroded_labels(labels: np.ndarray, radius: int) -> np.ndarray:
     """Pixels (H, W) bool whose (2r+1)² neighbourhood holds one label ≥ 0 only.
 
@@ -307,14 +317,10 @@ def eroded_labels(labels: np.ndarray, radius: int) -> np.ndarray:
     inside = labels >= 0
     if radius <= 0:
         return inside
-    x, y, w, h = cv2.boundingRect(inside.view(np.uint8))
     keep = np.zeros(labels.shape, bool)
-    if not (w and h):
+    box = labels_box(labels, radius)
+    if box is None:
         return keep
-    H, W = labels.shape
-    box = np.s_[
-        max(y - radius, 0) : min(y + h + radius, H), max(x - radius, 0) : min(x + w + radius, W)
-    ]
     top = labels[box].max()
     if top < np.iinfo(np.uint16).max:
         f = (np.maximum(labels[box], -1) + 1).astype(np.uint8 if top < 255 else np.uint16)
