@@ -250,7 +250,8 @@ def test_a_small_body_keeps_min_body_points_inside_the_edge_margin(arm, arm_came
 def test_a_thin_body_keeps_its_edges(arm, arm_camera):
     from geotrack.tracker import _View
 
-    opt = O(edge_margin_px=3.0, min_body_points=30, edge_keep_share=0.6)
+    opt = O(edge_margin_px=3.0, min_body_points=30)  # the default share floor, 0.6
+    assert opt.edge_keep_share == 0.6
     view = _View(arm_camera, arm, opt, 3)
     view.erosion = opt.erosion_radius(1)
     upper = arm.model.geom("upper").id
@@ -258,7 +259,7 @@ def test_a_thin_body_keeps_its_edges(arm, arm_camera):
     geom[20:30, 10:50] = upper  # 40 x 10 px: 1 px leaves 38 x 8 = 304, 2 px 216, 3 px 136
     keep = view._eroded(geom)
     assert keep.sum() == 36 * 6 and keep[22:28, 12:48].all()  # 216 >= 0.6 * 304 > 136
-    view.opt = O(edge_margin_px=3.0, min_body_points=30)  # the default: no share floor
+    view.opt = O(edge_margin_px=3.0, min_body_points=30, edge_keep_share=0.0)  # no floor
     assert view._eroded(geom).sum() == 34 * 4
     # the image's edge counts as background (the margin is computed in a box around the
     # model, padded): a body in the corner keeps 3 px from the image's edge too
