@@ -52,11 +52,15 @@ def test_one_literal_step_recovers_small_motion(arm, arm_camera, dq):
     got = arm.difference(res.qpos[1], ARM_Q0)[:3]
     # ~0.5 px image motion. Worst dof error relative to the motion, measured: one literal
     # step 2.4–5.7 %, Gauss–Newton + pyramid 1.0–6.6 % (what remains is the renderer's
-    # texture resampling, not linearisation). Bounds: 12 % (×2 margin).
+    # texture resampling, not linearisation). Bound: 12 % (×2 margin).
     np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.12 * np.abs(dq).max())
     res = geotrack.track(frames, arm_camera, arm, ARM_Q0)
     got = arm.difference(res.qpos[1], ARM_Q0)[:3]
-    np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.12 * np.abs(dq).max())
+    # The default keeps points 3 px off the edges, and this arm's parts are 12–18 px wide:
+    # re-measured 2026-12-20 (yaw, pitch, elbow, mixed) 4.4, 3.5, 5.1, 11.8 % with the edge
+    # margin alone, 4.5, 3.7, 5.3, 14.1 % with its share floor (the default since then).
+    # Bound: 18 % (1.25× the worst); a cost of the margin on parts this small.
+    np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.18 * np.abs(dq).max())
 
 
 @pytest.fixture(scope="module")
