@@ -176,11 +176,10 @@ class TrackerOptions:
     edge_keep_share : float
         Nor may the margin take more than ``1 − edge_keep_share`` of a body's pixels (those
         eroded by ``erosion_px``), so that a part a few pixels wide — a foot seen from the
-        side — keeps the edges that show how it rolls. 0.6: on the walk's dev seeds it takes
-        the true schedule's MPJPE from 7.8 to 6.0 mm (mean) and the automatic contacts'
-        from 20.1 to 9.5 mm (median) against the margin alone, at small costs on the lift
-        and on short low-resolution clips (docs/tracker.md, *The share floor*). 0: the
-        margin alone.
+        side — keeps the edges that show how it rolls. 0 (off). On the walk's dev seeds 0.6
+        took the true schedule's MPJPE mean from 7.8 to 6.0 mm, but 0.5 and 0.7 gave 10.0
+        and 8.4 mm: within the walk's per-seed chaos, and the short test clips and the
+        lift were a little worse with it (docs/tracker.md, *The share floor*).
     point_stride : int
         Take every ``point_stride``-th model pixel in rows and columns (at least).
     max_points : int
@@ -250,7 +249,7 @@ class TrackerOptions:
     smoothing_sigma: float = 1.0
     erosion_px: int = 1
     edge_margin_px: float = 3.0
-    edge_keep_share: float = 0.6
+    edge_keep_share: float = 0.0
     point_stride: int = 1
     max_points: int = 6000
     min_body_points: int = 100

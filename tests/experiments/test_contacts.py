@@ -157,11 +157,7 @@ def test_the_thresholds_find_the_walks_stances():
     Re-measured 2026-12-20 with the edge margin (``TrackerOptions.edge_margin_px``): recall
     1.0 and precision 0.958 for both rules, MPJPE 5.48 against 5.47 mm: the image test no
     longer loses stances on this clip, so the default rule is required to be at least as
-    good (it was better); the bars stay. Re-measured 2026-12-20 with the margin's share
-    floor (``edge_keep_share``, the default since then): recall 0.996, precision 0.962,
-    MPJPE 8.04 mm for both rules (on this short clip the floor costs 2.6 mm; on the walk's
-    whole dev clips it halves the automatic contacts' median, 20.1 -> 9.5 mm). MPJPE bar
-    15 % above: 9.2 mm."""
+    good (it was better); the bars stay."""
     import geotrack
     import sim_scenes
     from experiments import methods as M
@@ -183,7 +179,7 @@ def test_the_thresholds_find_the_walks_stances():
     recall, precision, mpjpe = got["thresholds"]
     assert recall >= 0.96 and recall >= got["image"][0]
     assert precision >= 0.92
-    assert mpjpe <= 9.2
+    assert mpjpe <= 5.9
 
 
 @pytest.mark.slow

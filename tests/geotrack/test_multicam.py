@@ -139,12 +139,6 @@ def test_two_cameras_beat_one_on_the_ski():
     # is lost (MPJPE 97 mm; two cameras 9.7 mm). Bounds on the two-seed means: 1.25x the
     # measured two-camera values (site 33.9, MPJPE 21.6 mm), and two cameras at least 10 %
     # better on the sites (measured 30 %: 33.9 against 48.7 mm).
-    # Re-measured 2026-12-20 with the edge margin's share floor (the default since then):
-    # sites 37.5 and 41.6 mm with one camera, 40.0 and 32.7 with two; MPJPE 16.2 and 32.2
-    # with one, 16.5 and 33.2 with two. The one-camera track gained (sites 48.7 -> 39.5 mm
-    # on the mean), so two cameras are now 8 % better on the sites and no better on MPJPE
-    # at this resolution and length; the bar on the ratio is now "better", the absolute
-    # bars stay.
     assert mpjpe[2] < 1.25 * 21.6
     assert site[2] < 1.25 * 33.9
-    assert site[2] < site[1]
+    assert site[2] < 0.9 * site[1]

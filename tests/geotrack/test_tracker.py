@@ -52,15 +52,11 @@ def test_one_literal_step_recovers_small_motion(arm, arm_camera, dq):
     got = arm.difference(res.qpos[1], ARM_Q0)[:3]
     # ~0.5 px image motion. Worst dof error relative to the motion, measured: one literal
     # step 2.4–5.7 %, Gauss–Newton + pyramid 1.0–6.6 % (what remains is the renderer's
-    # texture resampling, not linearisation). Bound: 12 % (×2 margin).
+    # texture resampling, not linearisation). Bounds: 12 % (×2 margin).
     np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.12 * np.abs(dq).max())
     res = geotrack.track(frames, arm_camera, arm, ARM_Q0)
     got = arm.difference(res.qpos[1], ARM_Q0)[:3]
-    # The default keeps points 3 px off the edges, and this arm's parts are 12–18 px wide:
-    # re-measured 2026-12-20 (yaw, pitch, elbow, mixed) 4.4, 3.5, 5.1, 11.8 % with the edge
-    # margin alone, 4.5, 3.7, 5.3, 14.1 % with its share floor (the default since then).
-    # Bound: 18 % (1.25× the worst); a cost of the margin on parts this small.
-    np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.18 * np.abs(dq).max())
+    np.testing.assert_allclose(got, np.asarray(dq)[:3], atol=0.12 * np.abs(dq).max())
 
 
 @pytest.fixture(scope="module")
@@ -254,8 +250,7 @@ def test_a_small_body_keeps_min_body_points_inside_the_edge_margin(arm, arm_came
 def test_a_thin_body_keeps_its_edges(arm, arm_camera):
     from geotrack.tracker import _View
 
-    opt = O(edge_margin_px=3.0, min_body_points=30)  # the default share floor, 0.6
-    assert opt.edge_keep_share == 0.6
+    opt = O(edge_margin_px=3.0, min_body_points=30, edge_keep_share=0.6)
     view = _View(arm_camera, arm, opt, 3)
     view.erosion = opt.erosion_radius(1)
     upper = arm.model.geom("upper").id
@@ -263,7 +258,7 @@ def test_a_thin_body_keeps_its_edges(arm, arm_camera):
     geom[20:30, 10:50] = upper  # 40 x 10 px: 1 px leaves 38 x 8 = 304, 2 px 216, 3 px 136
     keep = view._eroded(geom)
     assert keep.sum() == 36 * 6 and keep[22:28, 12:48].all()  # 216 >= 0.6 * 304 > 136
-    view.opt = O(edge_margin_px=3.0, min_body_points=30, edge_keep_share=0.0)  # no floor
+    view.opt = O(edge_margin_px=3.0, min_body_points=30)  # the default: no share floor
     assert view._eroded(geom).sum() == 34 * 4
     # the image's edge counts as background (the margin is computed in a box around the
     # model, padded): a body in the corner keeps 3 px from the image's edge too
