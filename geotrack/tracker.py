@@ -272,9 +272,11 @@ class TrackerOptions:
         positive_int = ("iterations", "pyramid_levels", "point_stride", "max_points")
         for f in fields(self):
             v = getattr(self, f.name)
-            if f.type == "bool" or isinstance(v, bool):
+            if f.type == "bool":
                 if not isinstance(v, bool):
                     raise GeoTrackError(f"TrackerOptions.{f.name} must be a bool; got {v!r}")
+            elif isinstance(v, bool):  # a bool is an int to Python, not a number here
+                raise GeoTrackError(f"TrackerOptions.{f.name} must be a number; got {v!r}")
             elif f.name == "pyramid_levels" and v is None:
                 continue
             elif f.name in positive_int:

@@ -175,6 +175,10 @@ def test_bad_inputs_raise_clear_errors(arm, arm_camera, arm_clip):
         O(iterations=0)
     with pytest.raises(err, match="damping must be a number >= 0"):
         O(damping=-1.0)
+    with pytest.raises(err, match="edge_keep_share must be a number; got True"):
+        O(edge_keep_share=True)  # a bool is an int to Python: not taken as 1
+    with pytest.raises(err, match="robust must be a bool"):
+        O(robust=1)
 
 
 def test_grey_and_float_frames_agree_with_uint8(arm, arm_camera, arm_clip):
