@@ -370,6 +370,9 @@ def surface_table(method: str, out: MethodOutput, truth: Truth) -> pd.DataFrame:
             "max_distance_mm": 1000.0 * r.get("max_distance_m", np.nan),
             "best": bool(r.get("best", False)),
             "status": r.get("status", ""),
+            "photometric": r.get("photometric", np.nan),
+            "newton_step_mm": 1000.0 * r.get("newton_step_m", np.nan),
+            "accepted": r.get("accepted", True),
         }
         first_site = r["site"].split("+")[0]  # sites sharing one surface: "a+b+..."
         row.update(M.surface_errors(r["surface"], true_locus(truth.loci[first_site])))

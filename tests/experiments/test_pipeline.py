@@ -168,6 +168,9 @@ def test_estimated_surfaces_are_scored_per_round_against_the_true_locus(sequence
                 "max_distance_m": 0.002,
                 "best": k == 2,
                 "status": "CONVERGED",
+                "photometric": 3.0 - k,
+                "newton_step_m": 0.004 / k,
+                "accepted": k == 2,
                 "surface": Curve(
                     Cylinder([0.0, 0.5 + 0.01 / k, 0.0], [0.0, 0.0, 1.0], 0.7),
                     Plane([0.0, 0.0, 1.0], 1.0 + 0.002 / k),
@@ -195,4 +198,8 @@ def test_estimated_surfaces_are_scored_per_round_against_the_true_locus(sequence
     np.testing.assert_allclose(table["a_axis_offset_mm"], [10.0, 5.0], atol=1e-9)
     np.testing.assert_allclose(table["b_offset_mm"], [2.0, 1.0], atol=1e-9)
     np.testing.assert_allclose(table["distance_mm"], [1.0, 0.5])
+    # what the estimation saw at each round, as the method reported it
+    np.testing.assert_allclose(table["photometric"], [2.0, 1.0])
+    np.testing.assert_allclose(table["newton_step_mm"], [4.0, 2.0])
+    assert list(table["accepted"]) == [False, True]
     assert "grip_r: CONVERGED" in (tmp_path / "summary.md").read_text()
