@@ -331,8 +331,9 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     estimate_surface and to the final track as they are; every run uses all views.
 
     The estimation is estimate_surface's default (``EstimateOptions()``: the joint
-    estimation of the poses and the surface, the surface chosen by the photometric residual
-    of its constrained run), with its constraint weight — one that leaves the image evidence
+    estimation of the poses and the surface by Gauss–Newton steps on the surface, the
+    surface of the run nearest the joint problem's stationary point), with its constraint
+    weight — one that leaves the image evidence
     a say — times ``ctx.weight_scale``. The start is a gradient-only run. Several surfaces
     are estimated one after the other, each with the surfaces estimated before as known
     constraints. The method's result is one more track with every estimated surface at the

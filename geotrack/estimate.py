@@ -11,7 +11,13 @@ the returned one is chosen (``EstimateOptions.method`` and ``criterion``):
     image residual of the eq. (4) rows plus the constraint as soft rows on the shared
     parameters. Each run gives the exact gradient of that objective in the surface
     parameters and, with the pose blocks eliminated (Schur complement), its Gauss–Newton
-    curvature; the step length along each Newton direction is chosen by the image.
+    curvature. Each run takes the Gauss–Newton step (at most ``max_step_m``), until the
+    step is below ``tol_m`` (``line_search=True``: the step length along each Newton
+    direction is chosen by the photometric residual instead, the earlier default).
+    Measured on the door's dev seeds 0–9 (640x480, one camera): plain steps take the
+    hinge axis to 3.1 mm off (median; at most 9.8 mm), the photometric line search left
+    it 24 mm off (6.2–65 mm) — the photometric residual is biased, not only flat: on seed
+    9 the circle 22 mm off scored 8 % below one 4 mm off.
 ``method="alternation"`` (the paper's)
     Fit a new surface to the site's new trajectory, track again, for as long as the
     trajectory-to-surface distance keeps decreasing (sec. 3, step 3). This is coordinate
@@ -22,7 +28,12 @@ the returned one is chosen (``EstimateOptions.method`` and ``criterion``):
     keeps falling while the surface slides along a poorly determined direction.
 
 Criteria (which run's surface is returned)
-    ``"photometric"`` (default): the lowest photometric residual of the constrained run, the
+    ``"newton"`` (default): the run with the smallest Newton step of the joint problem, the
+    one nearest its stationary point (the alternation has no Newton steps and falls back to
+    ``"photometric"``). Dev seeds as above, among the same plain-step runs: the median
+    hinge error is the same (3.1 mm either way), the worst is not (9.8 mm against 21.7;
+    axis ≤ 10 mm on 10 of 10 seeds against 8).
+    ``"photometric"``: the lowest photometric residual of the constrained run, the
     mean over frames of ``FrameDiagnostics.residual²`` (LOST frames count with the largest
     value of the run) — a wrong surface makes the image disagree with the pose. Measured on
     the door at 640x480, seed 7, over circles through the known first hand position: the
@@ -86,7 +97,7 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 METHODS = ("joint", "alternation")
-CRITERIA = ("photometric", "distance")
+CRITERIA = ("newton", "photometric", "distance")
 
 
 class EstimateStatus(enum.Enum):
@@ -110,7 +121,7 @@ class EstimateOptions:
     ----------
     method : {"joint", "alternation"}
         Module docstring.
-    criterion : {"photometric", "distance"}
+    criterion : {"newton", "photometric", "distance"}
         Which run's surface is returned (module docstring).
     weight : float
         Weight ``w`` of the constraint rows while estimating (eq. 9), relative to the pixel
@@ -121,11 +132,15 @@ class EstimateOptions:
     tracker : TrackerOptions or None
         Tracker options for every run (None: ``TrackerOptions()``).
     max_rounds : int
-        Largest number of constrained tracking runs.
+        Largest number of constrained tracking runs (joint: the scan's included; 24 is
+        what the door's dev seeds were measured with — plain steps need 8–24 runs there).
+    line_search : bool
+        joint: choose each step's length by the photometric residual (the earlier default)
+        instead of taking the Gauss–Newton step (module docstring).
     rtol : float
         alternation: the distance "decreases" only if it falls by more than this fraction;
-        joint: stop when a cycle of line searches lowers the criterion by no more than this
-        fraction.
+        joint with ``line_search``: stop when a cycle of line searches lowers the criterion
+        by no more than this fraction.
     tol_m : float
         joint: stop when the Newton step of the surface parameters is below this, metres
         (direction parameters times the trajectory's RMS extent).
@@ -158,10 +173,11 @@ class EstimateOptions:
     """
 
     method: str = "joint"
-    criterion: str = "photometric"
+    criterion: str = "newton"
     weight: float = 0.3
     tracker: object = None
-    max_rounds: int = 16
+    max_rounds: int = 24
+    line_search: bool = False
     rtol: float = 0.01
     tol_m: float = 2e-4
     max_step_m: float = 0.03
@@ -181,6 +197,10 @@ class EstimateOptions:
             raise GeoTrackError(
                 f"EstimateOptions.criterion must be one of {', '.join(CRITERIA)}; "
                 f"got {self.criterion!r}"
+            )
+        if not isinstance(self.line_search, bool | np.bool_):
+            raise GeoTrackError(
+                f"EstimateOptions.line_search must be True or False; got {self.line_search!r}"
             )
         m = self.max_rounds
         if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
@@ -599,17 +619,25 @@ def _estimate(
     names, cov = (), None
     if opt.uncertainty and isinstance(model, BodyModel):
         names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
+    # the alternation has no Newton steps: "newton" chooses as "photometric" there
+    used = "photometric" if opt.criterion == "newton" and opt.method != "joint" else opt.criterion
     return SurfaceEstimate(
         best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
-        message, opt.method, opt.criterion, names, cov,
+        message, opt.method, used, names, cov,
     )  # fmt: skip
 
 
 def _choose(rounds, opt: EstimateOptions) -> EstimateRound:
-    """The round ``opt.criterion`` picks. "photometric": the lowest photometric residual;
-    residuals within ``opt.photometric_tie`` (relative) of it are equal, and among those the
-    round with the smallest Newton step wins (the joint method; the smallest distance for
-    the alternation, which has none). Runs without diagnostics fall back to the distance."""
+    """The round ``opt.criterion`` picks. "newton": the smallest Newton step of the joint
+    problem (the run nearest its stationary point). "photometric": the lowest photometric
+    residual; residuals within ``opt.photometric_tie`` (relative) of it are equal, and among
+    those the round with the smallest Newton step wins (the joint method; the smallest
+    distance for the alternation, which has none). Without Newton steps (the alternation)
+    "newton" falls back to "photometric", and runs without diagnostics to the distance."""
+    if opt.criterion == "newton":
+        stepped = [r for r in rounds if np.isfinite(r.newton_step_m)]
+        if stepped:
+            return min(stepped, key=lambda r: (r.newton_step_m, r.index))
     if opt.criterion == "distance" or not any(np.isfinite(r.photometric) for r in rounds):
         return min(rounds, key=lambda r: r.mean_distance_m)
     f_min = np.nanmin([r.photometric for r in rounds])
@@ -781,6 +809,7 @@ def _joint(ctx: _Context, surface, run, round_of):
         tie=opt.photometric_tie,
         project=(lambda x: project_onto(chart, x)) if hard else None,
         log=lambda m: _log.debug("estimate_surface: %s", m),
+        line_search=opt.line_search,
     )
     by_track = {id(ev.track): ev for ev in evals}
     rounds = [

@@ -35,19 +35,24 @@ respond to the surface: its steps are too short by the factor ``1 + w² C M⁻¹
 is why it crawls (measured on the door, seed 7: the hinge 81 → 63 mm off over ten rounds,
 each still "improving"). The Schur step is a Newton step of the true objective.
 
-The image term is not quadratic over centimetres — the per-body key frames are taken at the
-run's own poses, so the reference partly follows a wrong surface — and the Schur curvature
-over-estimates the curvature on one side; the directional derivative alone then led the
-steps along a valley of nearly as good surfaces (door, seed 7). So the step length along
-each Newton direction (and along the principal axes of the surface block) is chosen by the
-image: the photometric residual of the constrained run is the merit of a line search
-(:func:`solve_joint`). Every evaluation is one tracking run.
+**Steps.** Each run takes the Gauss–Newton step of the surface block, shortened to at most
+``max_step`` (:func:`solve_joint` with ``line_search=False``, the default of
+:class:`geotrack.estimate.EstimateOptions`). Before, the step length along each Newton
+direction was chosen by a line search with the photometric residual of the constrained run
+as merit, because the image term is not quadratic over centimetres (the per-body key
+frames are taken at the run's own poses). Measured on the door's dev seeds 0–9 (640x480,
+one camera), the photometric residual is the worse guide: the line search stopped with the
+hinge axis 6–65 mm off (median 24 mm), often with a Newton step of 4–9 mm still asked for,
+while plain steps from the same start reach 1–10 mm (median 3.1 mm); on seed 9 a circle
+22 mm off scored 8 % lower than one 4 mm off. ``line_search=True`` keeps the earlier
+iteration.
 
 **Stopping and choice.** The iteration stops when the Newton step falls below ``tol``
-(metres, angles times the trajectory's extent), when a cycle of line searches no longer
-lowers the merit, or after ``max_rounds`` runs. The surface returned is chosen among the
-evaluated ones by a criterion that sees the image (see
-:class:`geotrack.estimate.EstimateOptions`), not by the trajectory-to-surface distance.
+(metres, angles times the trajectory's extent) or after ``max_rounds`` runs (with the line
+search also when a cycle no longer lowers the merit). The surface returned is chosen among
+the evaluated ones by :class:`geotrack.estimate.EstimateOptions` ``criterion``: by default
+the run with the smallest Newton step (the nearest to the objective's stationary point),
+not the trajectory-to-surface distance.
 
 **Uncertainty.** ``S`` is the normal matrix of the shared block; the covariance reported is
 ``σ̂² S⁻¹`` with ``σ̂²`` the profile's residual per degree of freedom. It treats the
@@ -473,13 +478,22 @@ def solve_joint(
     expand: float = 4.0,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
     log: Callable[[str], None] | None = None,
+    line_search: bool = True,
 ) -> tuple[list[JointEvaluation], str]:
-    """Gauss–Newton directions on the surface block, steps chosen by the image (module doc).
+    """Gauss–Newton on the surface block (module doc).
 
     ``evaluate(x)`` tracks with ``chart.surface(x)`` and returns ``(track, terms)``;
     ``merit(track)`` is the photometric criterion (lower is better); ``project(x)``, if
     given, maps a trial point back onto the surfaces through frame 0's sites (a hard
-    anchor). Each iteration follows the Newton direction ``d``: ``α = 1``, then ``expand``
+    anchor).
+
+    ``line_search=False``: plain Gauss–Newton steps, each the Newton step shortened to at
+    most ``max_step_m``; every run is accepted; stops when the Newton step is below
+    ``tol_m`` or after ``max_runs`` runs (``merit``, ``rtol``, ``tie`` and ``expand`` are
+    not used).
+
+    ``line_search=True``: the step lengths are chosen by the image. Each iteration follows
+    the Newton direction ``d``: ``α = 1``, then ``expand``
     times further while the merit falls (at most ``max_step_m`` per trial), or ``α = ¼``
     when the first trial is worse; then one parabolic step through the best three points.
     A cycle is the Newton direction, then the 1-D Newton steps along the principal axes of
@@ -509,7 +523,7 @@ def solve_joint(
         if log is not None:
             log(msg)
 
-    def line_search(current, f_cur, d):
+    def search(current, f_cur, d):
         """Best (evaluation, merit) along ``current.x + α d``, α > 0 (None if no gain).
 
         Merits within the relative ``tie`` of each other are equal: the image cannot tell
@@ -561,6 +575,15 @@ def solve_joint(
         return out
 
     current = run(np.zeros(chart.k), accepted=True)
+    if not line_search:
+        while True:
+            if current.step < tol_m:
+                return evals, f"converged: Newton step {current.step * 1e3:.3g} mm < tol"
+            if len(evals) >= max_runs:
+                return evals, f"max_rounds={max_runs} runs, Newton step {current.step * 1e3:.3g} mm"
+            d = current.terms.newton
+            current = run(current.x + min(1.0, max_step_m / current.step) * d, accepted=True)
+            say(f"step to x = {np.round(current.x * 1e3, 3)}")
     f_cur = merit(current.track)
     while True:
         if current.step < tol_m:
@@ -571,7 +594,7 @@ def solve_joint(
         for d in directions(current.terms):
             if len(evals) >= max_runs or newton_length(chart, d, extent_m) < 0.1 * tol_m:
                 continue
-            best, f_best = line_search(current, f_cur, d)
+            best, f_best = search(current, f_cur, d)
             if best is None:
                 continue
             k = next(j for j, ev in enumerate(evals) if ev is best)

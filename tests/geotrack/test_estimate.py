@@ -409,14 +409,17 @@ def test_joint_estimation_end_to_end_door_circle(arm):
     est = estimate_surface(
         frames, camera, arm, qpos[0], site="palm", family="circle", direction=(0, 0, 1)
     )
-    assert est.method == "joint" and est.criterion == "photometric"
+    assert est.method == "joint" and est.criterion == "newton"
     assert est.status is EstimateStatus.CONVERGED
     cyl, plane = est.surface.a, est.surface.b
     # Measured 2026-12-15 (30 frames, 320x240, w = 0.3, a 29° arc): the gradient-only start
     # had the hinge axis 1.9 mm off and the radius 1.9 mm short; the first Newton step
     # (round 2, chosen: photometric residuals within 0.05 %, the smallest Newton step)
-    # 0.79 mm and 0.76 mm. The circle passes through the known first position exactly.
-    # Bars: measured + 2 mm; height to round-off.
+    # 0.79 mm and 0.76 mm. Re-measured 2026-12-21 (edge margin; plain Gauss-Newton steps,
+    # criterion "newton"): the first Newton step after the scan (round 6) is 1.33 mm and
+    # 1.33 mm short, and its own Newton step (0.09 mm) ends the iteration; palm 0.31 mm.
+    # The circle passes through the known first position exactly.
+    # Bars: the first measurement + 2 mm; height to round-off.
     np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
     assert np.hypot(*cyl.point[:2]) < 0.003
     assert abs(cyl.radius - radius) < 0.003
@@ -516,8 +519,10 @@ def test_several_cameras_need_matching_clips_in_one_line(arm, arm_camera, monkey
 def test_options_are_checked():
     with pytest.raises(GeoTrackError, match="method must be one of joint, alternation"):
         EstimateOptions(method="em")
-    with pytest.raises(GeoTrackError, match="criterion must be one of photometric, distance"):
+    with pytest.raises(GeoTrackError, match="criterion must be one of newton, photometric, dis"):
         EstimateOptions(criterion="l2")
+    with pytest.raises(GeoTrackError, match="line_search must be True or False"):
+        EstimateOptions(line_search=1)
     with pytest.raises(GeoTrackError, match="anchor must be a number >= 0"):
         EstimateOptions(anchor=-1)
     with pytest.raises(GeoTrackError, match="photometric_tie must be in"):
@@ -536,14 +541,14 @@ def _round(index, photometric, newton, distance):
 
 
 def test_the_photometric_criterion_defers_to_the_newton_step_within_its_tie():
-    opts = EstimateOptions()  # photometric, tie 0.5 %
+    opts = EstimateOptions(criterion="photometric")  # tie 0.5 %
     rounds = [
         _round(1, 1.000, 3e-3, 1e-4),
         _round(2, 1.003, 1e-4, 2e-4),  # within 0.5 % of the lowest, most stationary
         _round(3, 1.020, 1e-5, 1e-5),  # clearly worse photometrically
     ]
     assert _choose(rounds, opts).index == 2
-    assert _choose(rounds, EstimateOptions(photometric_tie=0.0)).index == 1
+    assert _choose(rounds, EstimateOptions(criterion="photometric", photometric_tie=0.0)).index == 1
     assert _choose(rounds, EstimateOptions(criterion="distance")).index == 3
     # rounds without diagnostics (NaN) fall back to the distance
     nan = [_round(1, np.nan, np.nan, 2e-4), _round(2, np.nan, np.nan, 1e-4)]
@@ -554,3 +559,15 @@ def test_photometric_criterion_counts_lost_frames_as_the_worst():
     diag = [SimpleNamespace(residual=r) for r in (0.0, 0.01, np.nan, 0.03)]
     value = photometric_criterion(SimpleNamespace(diagnostics=diag))
     assert value == pytest.approx((0.01**2 + 0.03**2 + 0.03**2) / 3)
+
+
+def test_the_newton_criterion_takes_the_most_stationary_run():
+    rounds = [
+        _round(1, 1.000, 3e-3, 1e-4),  # the lowest photometric residual
+        _round(2, 1.020, 1e-4, 2e-4),  # the smallest Newton step
+        _round(3, 1.003, np.nan, 1e-5),  # a trial without one (a scan run)
+    ]
+    assert _choose(rounds, EstimateOptions()).index == 2  # "newton", the default
+    # without Newton steps (the alternation) it chooses as "photometric"
+    nan = [_round(1, 1.0, np.nan, 2e-4), _round(2, 1.1, np.nan, 1e-4)]
+    assert _choose(nan, EstimateOptions()).index == 1

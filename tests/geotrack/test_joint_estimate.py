@@ -149,8 +149,10 @@ def test_schur_step_is_the_surface_part_of_the_dense_block_arrow_solve():
     assert newton_length(chart, terms.newton, 1.0) == pytest.approx(abs(step[-1]))
 
 
-def test_outer_iteration_finds_the_profile_minimum():
-    """solve_joint with the exact profile objective as merit converges to its minimum."""
+@pytest.mark.parametrize("line_search", [True, False])
+def test_outer_iteration_finds_the_profile_minimum(line_search):
+    """solve_joint converges to the profile objective's minimum: with the exact profile as
+    the line search's merit, and with plain Gauss–Newton steps (the merit unused)."""
     b, Ms = _problem(T=20, seed=3)
     w = 0.3
     model = PointModel()
@@ -173,7 +175,7 @@ def test_outer_iteration_finds_the_profile_minimum():
         return track, terms
 
     evals, why = solve_joint(evaluate, chart, profile, extent_m=1.0, max_runs=30, tol_m=1e-6,
-                             max_step_m=0.05, rtol=0.0)  # fmt: skip
+                             max_step_m=0.05, rtol=0.0, line_search=line_search)  # fmt: skip
     best = min(evals, key=lambda e: profile(e.track))
     # closed-form minimum of the profile: Σ_t (d − b_z)/(w⁻² + σ_t²) = 0 with σ² = (M⁻¹)_zz
     s2 = np.array([np.linalg.inv(M)[2, 2] for M in Ms[1:]])
@@ -182,6 +184,9 @@ def test_outer_iteration_finds_the_profile_minimum():
     assert abs(best.surface.offset - d_star) < 1e-5
     assert why.startswith("converged") and len(evals) < 30
     assert evals[0].accepted and best.accepted
+    if not line_search:  # every run is a step; the last one is the stationary point
+        assert all(e.accepted for e in evals)
+        assert evals[-1].step < 1e-6 and abs(evals[-1].surface.offset - d_star) < 1e-5
 
 
 def test_image_information_stacks_the_views_rows(arm, arm_camera):
