@@ -175,7 +175,8 @@ def _write_rounds(out: Path, scene: str, results) -> Path:
     err_cols = [
         c
         for c in table
-        if c.endswith(("_deg", "_mm")) and c not in ("distance_mm", "max_distance_mm")
+        if c.endswith(("_deg", "_mm"))
+        and c not in ("distance_mm", "max_distance_mm", "newton_step_mm")
     ]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     first = table[table["site"] == table["site"].iloc[0]]
@@ -183,12 +184,16 @@ def _write_rounds(out: Path, scene: str, results) -> Path:
     floor = 1e-3  # on a log axis, errors below this (a known direction: 0) are drawn at it
     for method, g in first.groupby("method", sort=False):
         axes[0].plot(g["round"], g["distance_mm"], marker="o", label=method)
+        if "newton_step_mm" in g and g["newton_step_mm"].notna().any():  # the joint method
+            axes[0].plot(
+                g["round"], g["newton_step_mm"], marker="s", ls="--", label=f"{method}: Newton step"
+            )
         chosen = g["best"].astype(bool).to_numpy()  # the round the method returned
         for c in err_cols:
             v = np.maximum(g[c].to_numpy(), floor) if log else g[c].to_numpy()
             line = axes[1].plot(g["round"], v, marker="o", label=f"{method}: {c}")[0]
             axes[1].plot(g["round"][chosen], v[chosen], "*", ms=12, color=line.get_color())
-    axes[0].set_ylabel("trajectory-to-surface distance (mm)")
+    axes[0].set_ylabel("trajectory-to-surface distance, Newton step (mm)")
     axes[1].set_ylabel("surface error vs truth (deg, mm)")
     if log:
         axes[1].set_yscale("log")
