@@ -16,7 +16,7 @@ the returned one is chosen (``EstimateOptions.method`` and ``criterion``):
     direction is chosen by the photometric residual instead, the earlier default).
     Measured on the door's dev seeds 0–9 (640x480, one camera): plain steps take the
     hinge axis to 3.1 mm off (median; at most 9.8 mm), the photometric line search left
-    it 24 mm off (6.2–65 mm) — the photometric residual is biased, not only flat: on seed
+    it 24 mm off (1.1–65 mm) — the photometric residual is biased, not only flat: on seed
     9 the circle 22 mm off scored 8 % below one 4 mm off.
 ``method="alternation"`` (the paper's)
     Fit a new surface to the site's new trajectory, track again, for as long as the

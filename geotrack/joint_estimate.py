@@ -42,7 +42,7 @@ direction was chosen by a line search with the photometric residual of the const
 as merit, because the image term is not quadratic over centimetres (the per-body key
 frames are taken at the run's own poses). Measured on the door's dev seeds 0–9 (640x480,
 one camera), the photometric residual is the worse guide: the line search stopped with the
-hinge axis 6–65 mm off (median 24 mm), often with a Newton step of 4–9 mm still asked for,
+hinge axis 1.1–65 mm off (median 24 mm), often with a Newton step of 4–9 mm still asked for,
 while plain steps from the same start reach 1–10 mm (median 3.1 mm); on seed 9 a circle
 22 mm off scored 8 % lower than one 4 mm off. ``line_search=True`` keeps the earlier
 iteration.
