@@ -333,14 +333,14 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     The estimation is estimate_surface's default (``EstimateOptions()``: the joint
     estimation of the poses and the surface by Gauss–Newton steps on the surface, the
     surface of the run nearest the joint problem's stationary point), with its constraint
-    weight — one that leaves the image evidence
-    a say — times ``ctx.weight_scale``. The start is a gradient-only run. Several surfaces
-    are estimated one after the other, each with the surfaces estimated before as known
-    constraints. The method's result is one more track with every estimated surface at the
-    prior's weight (the user's trust in the fact, as the scene's constraints carry for
-    "constrained"), so that with the scenes' equal weights the two methods differ only in
-    the surfaces. The note names the method and criterion and the surface parameters'
-    standard deviations. The time per frame is the total over all runs / T.
+    weight — one that leaves the image evidence a say — times ``ctx.weight_scale``. The
+    start is a gradient-only run. Several surfaces are estimated one after the other, each
+    with the surfaces estimated before as known constraints. The method's result is one
+    more track with every estimated surface at the prior's weight (the user's trust in the
+    fact, as the scene's constraints carry for "constrained"), so that with the scenes'
+    equal weights the two methods differ only in the surfaces. The note names the method
+    and criterion and the surface parameters' standard deviations. The time per frame is
+    the total over all runs / T.
     """
     fixed = tuple(c for p in ctx.prior if p.family == "point" for c in _fixed_at_start(ctx, p))
     contacts = contact_options(ctx)

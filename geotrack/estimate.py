@@ -619,11 +619,9 @@ def _estimate(
     names, cov = (), None
     if opt.uncertainty and isinstance(model, BodyModel):
         names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
-    # the alternation has no Newton steps: "newton" chooses as "photometric" there
-    used = "photometric" if opt.criterion == "newton" and opt.method != "joint" else opt.criterion
     return SurfaceEstimate(
         best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
-        message, opt.method, used, names, cov,
+        message, opt.method, _criterion_used(rounds, opt), names, cov,
     )  # fmt: skip
 
 
@@ -634,11 +632,11 @@ def _choose(rounds, opt: EstimateOptions) -> EstimateRound:
     those the round with the smallest Newton step wins (the joint method; the smallest
     distance for the alternation, which has none). Without Newton steps (the alternation)
     "newton" falls back to "photometric", and runs without diagnostics to the distance."""
-    if opt.criterion == "newton":
+    used = _criterion_used(rounds, opt)
+    if used == "newton":
         stepped = [r for r in rounds if np.isfinite(r.newton_step_m)]
-        if stepped:
-            return min(stepped, key=lambda r: (r.newton_step_m, r.index))
-    if opt.criterion == "distance" or not any(np.isfinite(r.photometric) for r in rounds):
+        return min(stepped, key=lambda r: (r.newton_step_m, r.index))
+    if used == "distance":
         return min(rounds, key=lambda r: r.mean_distance_m)
     f_min = np.nanmin([r.photometric for r in rounds])
     tied = [r for r in rounds if r.photometric <= f_min * (1 + opt.photometric_tie)]
@@ -649,6 +647,17 @@ def _choose(rounds, opt: EstimateOptions) -> EstimateRound:
             r.mean_distance_m,
         ),
     )
+
+
+def _criterion_used(rounds, opt: EstimateOptions) -> str:
+    """The criterion :func:`_choose` applies: ``opt.criterion`` unless the rounds lack what
+    it needs ("newton" without Newton steps falls back to "photometric", and either without
+    photometric residuals to "distance")."""
+    if opt.criterion == "newton" and any(np.isfinite(r.newton_step_m) for r in rounds):
+        return "newton"
+    if opt.criterion == "distance" or not any(np.isfinite(r.photometric) for r in rounds):
+        return "distance"
+    return "photometric"
 
 
 @dataclass(frozen=True)

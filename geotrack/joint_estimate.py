@@ -478,7 +478,7 @@ def solve_joint(
     expand: float = 4.0,
     project: Callable[[np.ndarray], np.ndarray] | None = None,
     log: Callable[[str], None] | None = None,
-    line_search: bool = True,
+    line_search: bool = False,
 ) -> tuple[list[JointEvaluation], str]:
     """Gauss–Newton on the surface block (module doc).
 
@@ -487,10 +487,10 @@ def solve_joint(
     given, maps a trial point back onto the surfaces through frame 0's sites (a hard
     anchor).
 
-    ``line_search=False``: plain Gauss–Newton steps, each the Newton step shortened to at
-    most ``max_step_m``; every run is accepted; stops when the Newton step is below
-    ``tol_m`` or after ``max_runs`` runs (``merit``, ``rtol``, ``tie`` and ``expand`` are
-    not used).
+    ``line_search=False`` (default, as :class:`geotrack.estimate.EstimateOptions`): plain
+    Gauss–Newton steps, each the Newton step shortened to at most ``max_step_m``; every
+    run is accepted; stops when the Newton step is below ``tol_m`` or after ``max_runs``
+    runs (``merit``, ``rtol``, ``tie`` and ``expand`` are not used).
 
     ``line_search=True``: the step lengths are chosen by the image. Each iteration follows
     the Newton direction ``d``: ``α = 1``, then ``expand``

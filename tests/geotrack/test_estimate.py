@@ -310,7 +310,9 @@ def test_public_function_calls_geotrack_track(monkeypatch):
         FRAMES, None, body, fake.truth[0], site="foot", family="plane", options=opts
     )
     assert len(fake.calls) == 1 + len(est.rounds)
-    assert est.method == "alternation" and est.criterion == "photometric"
+    # the fake tracker has no diagnostics, so the choice fell back to the distance (and
+    # the result says so; the default "newton" needs Newton steps, which it has neither)
+    assert est.method == "alternation" and est.criterion == "distance"
     assert isinstance(est.surface, Plane) and not isinstance(est.surface, Sphere)
 
 
