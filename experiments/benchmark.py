@@ -11,8 +11,9 @@
 - ``runs.csv``: one summary row per (scene, seed, method);
 - ``surfaces.csv``: for the methods that estimate their surfaces (section 3), the error of
   every round's surface against the true locus, per (scene, seed, method, site, round);
-  ``best`` marks the surface the track used, ``photometric``, ``newton_step_mm`` and
-  ``accepted`` what the estimation saw at that round (written only when such a method ran);
+  ``best`` marks the surface the track used, ``photometric``, ``newton_step_mm``,
+  ``accepted`` and ``pull_px`` (:func:`geotrack.estimate.image_pull`) what the estimation
+  saw at that round (written only when such a method ran);
 - ``run.json``: settings, seeds, worker count, wall time, commit, versions.
 
 The protocol (dev seeds 0–9 for tuning, test seeds 100–109 for reporting) is written in

@@ -339,8 +339,10 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     more track with every estimated surface at the prior's weight (the user's trust in the
     fact, as the scene's constraints carry for "constrained"), so that with the scenes'
     equal weights the two methods differ only in the surfaces. The note names the method
-    and criterion and the surface parameters' standard deviations. The time per frame is
-    the total over all runs / T.
+    and criterion and the surface parameters' standard deviations. The final track is
+    reviewed by each estimate (:meth:`geotrack.SurfaceEstimate.review`): where the image
+    disputes an estimated surface, every frame is DEGRADED. The time per frame is the
+    total over all runs / T.
     """
     fixed = tuple(c for p in ctx.prior if p.family == "point" for c in _fixed_at_start(ctx, p))
     contacts = contact_options(ctx)
@@ -348,6 +350,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     options = ctx.options(geotrack.TrackerOptions())
     rounds: list[dict] = []
     notes: list[str] = []
+    estimates = []
     known: tuple = ()  # estimated surfaces at the estimation weight
     final: tuple = ()  # the same surfaces at the prior's weight
     t0 = time.perf_counter()
@@ -367,6 +370,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
             options=EstimateOptions(weight=weight, tracker=options),
             callback=callback,
         )
+        estimates.append(est)
         for r in est.rounds:  # one row per shared surface; "a+b" names its sites
             rounds.append(
                 {
@@ -380,6 +384,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
                     "photometric": r.photometric,
                     "newton_step_m": r.newton_step_m,
                     "accepted": r.accepted,
+                    "pull_px": r.pull_px,
                     "method": est.method,
                     "criterion": est.criterion,
                 }
@@ -413,6 +418,9 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
         callback=None if ctx.callback is None else (lambda i: ctx.callback(i, final_run)),
         contacts=contacts,
     )
+    for est in estimates:  # a surface the image disputes makes every frame DEGRADED
+        if est.surface is not None:
+            result = est.review(result)
     out = dataclasses.replace(_from_track(result, rounds), note="; ".join(notes))
     total = time.perf_counter() - t0
     return dataclasses.replace(out, seconds=np.full(len(out.qpos), total / len(out.qpos)))

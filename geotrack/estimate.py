@@ -60,6 +60,7 @@ the first pose and the constraint's family (and any known direction).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import logging
 import math
@@ -92,12 +93,21 @@ __all__ = [
     "CRITERIA",
     "estimate_surface",
     "photometric_criterion",
+    "image_pull",
 ]
 
 _log = logging.getLogger(__name__)
 
 METHODS = ("joint", "alternation")
 CRITERIA = ("newton", "photometric", "distance")
+
+#: A track with an estimated surface disputes it when the image would pull a constrained
+#: site by more than ``EstimateOptions.dispute_px`` in more than this share of its frames
+#: (:func:`image_pull`, :meth:`SurfaceEstimate.review`).
+DISPUTE_SHARE = 0.1
+#: The default ``EstimateOptions.dispute_px``, pixels (docs/section3.md, "When the
+#: estimated surface is wrong": chosen on the door's dev seeds 0-19 at 640x480).
+DISPUTE_PX = 0.3
 
 
 class EstimateStatus(enum.Enum):
@@ -170,6 +180,11 @@ class EstimateOptions:
     uncertainty : bool
         Compute ``SurfaceEstimate.covariance`` (the alternation needs one extra pass over
         the frames for it; the joint method has it from its last run).
+    dispute_px : float
+        A track with the estimated surface whose :func:`image_pull` exceeds this (pixels) —
+        the image would pull a constrained site off its constraints by more in more than
+        ``DISPUTE_SHARE`` of the frames — disputes the surface: every frame is DEGRADED
+        (``surface_disputed``; :meth:`SurfaceEstimate.review`). ``inf``: never.
     """
 
     method: str = "joint"
@@ -187,6 +202,7 @@ class EstimateOptions:
     loss: str = "soft_l1"
     f_scale: float = 0.01
     uncertainty: bool = True
+    dispute_px: float = DISPUTE_PX
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -214,6 +230,11 @@ class EstimateOptions:
         if not (isinstance(self.photometric_tie, int | float) and 0 <= self.photometric_tie < 1):
             raise GeoTrackError(
                 f"EstimateOptions.photometric_tie must be in [0, 1); got {self.photometric_tie!r}"
+            )
+        if not (isinstance(self.dispute_px, int | float) and self.dispute_px > 0):
+            raise GeoTrackError(
+                f"EstimateOptions.dispute_px must be a positive number (inf: never); "
+                f"got {self.dispute_px!r}"
             )
         for name in ("weight", "tol_m", "max_step_m"):
             v = getattr(self, name)
@@ -260,6 +281,8 @@ class EstimateRound:
     accepted : bool
         joint: the run was a step of the iteration (False: a line-search trial); always
         True for the alternation.
+    pull_px : float
+        :func:`image_pull` of the run, pixels.
     """
 
     index: int
@@ -271,6 +294,7 @@ class EstimateRound:
     photometric: float = float("nan")
     newton_step_m: float = float("nan")
     accepted: bool = True
+    pull_px: float = float("nan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -304,6 +328,8 @@ class SurfaceEstimate:
     covariance : ndarray of shape (k, k) or None
         Covariance of those parameters at ``surface`` from the normal matrix of the shared
         block (a lower bound: residuals taken as independent); None if not computed.
+    dispute_px : float
+        ``EstimateOptions.dispute_px`` of the estimation (:meth:`review`).
     """
 
     surface: object
@@ -318,6 +344,26 @@ class SurfaceEstimate:
     criterion: str = "distance"
     parameters: tuple = ()
     covariance: np.ndarray | None = field(default=None)
+    dispute_px: float = math.inf
+
+    def review(self, track):
+        """``track`` (a TrackResult made with this estimate's surface as a constraint) with
+        every frame DEGRADED (issue ``surface_disputed``) if the image disputes the surface:
+        if its :func:`image_pull` exceeds ``dispute_px`` (the image would pull a constrained
+        site off its constraints by more in more than ``DISPUTE_SHARE`` of the frames).
+
+        The surface is one for the whole clip, so a dispute anywhere makes every frame's
+        pose suspect. With a wrong surface held at a large weight the tracked site is
+        pulled onto it and nothing else in a frame looks wrong: the image pull is what
+        still shows it. A large pull can also come from a track that is wrong for other
+        reasons; the frame is DEGRADED either way. A surface the first pose fixes
+        entirely (every parameter's standard deviation zero, e.g. the ski's plane through
+        four known sites) was not estimated and is not disputed. ``track`` is returned
+        unchanged when there is no dispute; ``SurfaceEstimate.track`` is already reviewed.
+        """
+        if self.covariance is not None and np.all(np.sqrt(np.diag(self.covariance)) < 1e-9):
+            return track  # nothing was estimated: the first pose fixes the surface
+        return review_track(track, self.dispute_px)
 
     @property
     def distances(self) -> np.ndarray:
@@ -443,6 +489,20 @@ def photometric_criterion(track) -> float:
     if r2.size == 0 or not np.any(np.isfinite(r2)):
         return float("nan")
     return float(np.mean(np.where(np.isfinite(r2), r2, np.nanmax(r2))))
+
+
+def image_pull(track) -> float:
+    """How hard the image pulls the constrained sites off their constraints in a run: the
+    (1 − ``DISPUTE_SHARE``) quantile over frames of ``FrameDiagnostics.image_pull_off_px``
+    (pixels; frames without one, such as frame 0, left out; NaN if none). Only the part
+    of the pull off the constraint counts: a site that lags along its surface says nothing
+    against the surface. With the true surface the image agrees with the constraint and
+    the pull stays near the noise; with a wrong one it grows with the surface's error
+    (docs/section3.md, "When the estimated surface is wrong")."""
+    diags = getattr(track, "diagnostics", ())
+    pulls = np.array([getattr(d, "image_pull_off_px", np.nan) for d in diags], float)
+    pulls = pulls[np.isfinite(pulls)]
+    return float(np.quantile(pulls, 1 - DISPUTE_SHARE)) if pulls.size else float("nan")
 
 
 # -- the entry point ----------------------------------------------------------------------
@@ -604,7 +664,7 @@ def _estimate(
         dist = surf.distance(_trajectory(result.qpos, model, sites))
         return EstimateRound(
             index, surf, float(dist.mean()), float(dist.max()), rms, result,
-            photometric_criterion(result), **kw,
+            photometric_criterion(result), pull_px=image_pull(result), **kw,
         )  # fmt: skip
 
     context = _Context(frames, camera, model, q0, sites, family, d, opt)
@@ -619,10 +679,31 @@ def _estimate(
     names, cov = (), None
     if opt.uncertainty and isinstance(model, BodyModel):
         names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
-    return SurfaceEstimate(
+    est = SurfaceEstimate(
         best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
-        message, opt.method, _criterion_used(rounds, opt), names, cov,
+        message, opt.method, _criterion_used(rounds, opt), names, cov, opt.dispute_px,
     )  # fmt: skip
+    return dataclasses.replace(est, track=est.review(est.track))
+
+
+def review_track(track, dispute_px: float):
+    """:meth:`SurfaceEstimate.review` with the threshold given (pixels)."""
+    from geotrack.tracker import frame_status, track_result
+
+    pull = image_pull(track)
+    if not pull > dispute_px:  # NaN: nothing measured, nothing disputed
+        return track
+    _log.warning(
+        "estimate_surface: the image disputes the estimated surface: in the worst %.0f %% "
+        "of the frames it would pull a constrained site off it by %.3g px or more "
+        "(dispute_px %.3g); every frame is DEGRADED (surface_disputed)",
+        100 * DISPUTE_SHARE, pull, dispute_px,
+    )  # fmt: skip
+    diags = []
+    for d in track.diagnostics:
+        issues = tuple(dict.fromkeys(d.issues + ("surface_disputed",)))
+        diags.append(dataclasses.replace(d, issues=issues, status=frame_status(issues)))
+    return track_result(track.qpos, diags)
 
 
 def _choose(rounds, opt: EstimateOptions) -> EstimateRound:
@@ -837,7 +918,7 @@ def _joint(ctx: _Context, surface, run, round_of):
 def _replace_round(r: EstimateRound, ev) -> EstimateRound:
     return EstimateRound(
         r.index, r.surface, r.mean_distance_m, r.max_distance_m, r.fit_rms_m, r.track,
-        r.photometric, ev.step, ev.accepted,
+        r.photometric, ev.step, ev.accepted, r.pull_px,
     )  # fmt: skip
 
 

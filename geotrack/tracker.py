@@ -394,10 +394,16 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "too few reference points are in view to check the pose against the image",
     ),
+    "surface_disputed": (
+        FrameStatus.DEGRADED,
+        "the image pulls the sites off their estimated surface in many frames: the "
+        "surface (or the track) may be wrong",
+    ),
 }
 
 #: The issues :func:`frame_issues` derives from a frame's evidence; the others in
-#: :data:`ISSUES` are events of the solve, recorded as they happen.
+#: :data:`ISSUES` are events of the solve, recorded as they happen (and
+#: ``surface_disputed``, which :meth:`geotrack.SurfaceEstimate.review` adds to a whole track).
 RULE_ISSUES = frozenset(
     {
         "few_points",
@@ -441,6 +447,9 @@ class FrameDiagnostics:
     texture : float, mean image-gradient magnitude at the model points / the first frame's
     image_pull_px : float, how far the image alone would move a constrained site, pixels
         (NaN without constraints)
+    image_pull_off_px : float, the part of that move off the site's constraints (along the
+        normals of their rows, i.e. what the constraints forbid; a move along a surface or
+        curve is left out), pixels (NaN without constraints)
     active_limits : tuple of str, joints held at a limit by the last solve
     rekeyed : tuple of str, bodies re-keyed after this frame
     sensitivity_m : float, how far the residual left at the final pose could move the body
@@ -468,6 +477,7 @@ class FrameDiagnostics:
     visible_fraction: float = float("nan")
     texture: float = float("nan")
     image_pull_px: float = float("nan")
+    image_pull_off_px: float = float("nan")
     active_limits: tuple = ()
     rekeyed: tuple = ()
     sensitivity_m: float = float("nan")
@@ -1143,6 +1153,7 @@ class Tracker:
             visible_fraction=fit["n_used"] / max(self._n_first, 1),
             texture=fit["texture"] / self._texture_first,
             image_pull_px=fit["pull_px"],
+            image_pull_off_px=fit["pull_off_px"],
             active_limits=fit["active_limits"],
             sensitivity_m=fit["sensitivity"],
             site_sensitivity_m=fit["site_sensitivity"],
@@ -1520,6 +1531,7 @@ class Tracker:
             inliers=float("nan"),
             texture=float("nan"),
             pull_px=float("nan"),
+            pull_off_px=float("nan"),
             active_limits=(),
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
@@ -1551,9 +1563,10 @@ class Tracker:
             ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
-        pull = np.nan
+        pull = pull_off = np.nan
         if self._now:
-            pull = self._image_pull(q, M_pix, mu, A_last, [p["rho"] * p["r"] for p in parts])
+            weighted_r = [p["rho"] * p["r"] for p in parts]
+            pull, pull_off = self._image_pull(q, M_pix, mu, A_last, weighted_r)
         return dict(
             sigma_r=[p["sigma_r"] for p in parts],
             residual=residual,
@@ -1567,6 +1580,7 @@ class Tracker:
             ncc_min_body=ncc_min_body,
             mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,
+            pull_off_px=pull_off,
         )
 
     def _sensitivity(self, q, M, mu, A, rho, jacp, sigma_r) -> dict:
@@ -1605,25 +1619,34 @@ class Tracker:
         share = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
         return dict(sensitivity=body, site_sensitivity=site, seen=share)
 
-    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> float:
+    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> tuple[float, float]:
         """Pixels a constrained site would move if the image alone took one more
-        Gauss–Newton step from the final pose (the rows of the last linearisation); the
-        largest over the sites and views."""
+        Gauss–Newton step from the final pose (the rows of the last linearisation), and the
+        part of that move off the site's constraints (its projection onto the span of the
+        site's constraint normals); each the largest over the sites and views."""
+        nan = (float("nan"), float("nan"))
         if M_pix is None or any(len(A) != len(r) for A, r in zip(A_last, weighted_r, strict=True)):
-            return float("nan")
+            return nan
         g = sum(A.T @ r for A, r in zip(A_last, weighted_r, strict=True))
         try:
             dq = scipy.linalg.cho_solve(scipy.linalg.cho_factor(M_pix + mu * np.eye(len(g))), g)
         except (np.linalg.LinAlgError, ValueError):
-            return float("nan")
-        p, jac = self.body.site_jacobians(q, list(dict.fromkeys(c.site for c in self._now)))
-        pulls = []
+            return nan
+        sites = list(dict.fromkeys(c.site for c in self._now))
+        p, jac = self.body.site_jacobians(q, sites)
+        move = jac @ dq
+        off = np.empty_like(move)
+        for i, site in enumerate(sites):  # the normals of every row holding this site
+            rows = [c.surface.linear_rows(p[i : i + 1])[0][0] for c in self._now if c.site == site]
+            basis = scipy.linalg.orth(np.concatenate(rows).T)  # (3, r), orthonormal
+            off[i] = basis @ (basis.T @ move[i])
+        pulls, pulls_off = [], []
         for cam in self.cameras:
-            pc = cam.to_camera(p)
-            moved = cam.to_camera(p + jac @ dq)
-            du = cam.project_camera(moved) - cam.project_camera(pc)
-            pulls.append(np.max(np.linalg.norm(du, axis=1)))
-        return float(np.max(pulls))
+            uv = cam.project_camera(cam.to_camera(p))
+            for v, out in ((move, pulls), (off, pulls_off)):
+                du = cam.project_camera(cam.to_camera(p + v)) - uv
+                out.append(np.max(np.linalg.norm(du, axis=1)))
+        return float(np.max(pulls)), float(np.max(pulls_off))
 
 
 def _robust_scale(a: np.ndarray, floor: float) -> float:

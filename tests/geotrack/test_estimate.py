@@ -10,7 +10,9 @@ section 3, step 3, in closed form. The real tracker is used end to end in
 test_estimate_surface_end_to_end_* (marked slow).
 """
 
+import dataclasses
 import logging
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -20,12 +22,15 @@ from scipy.optimize import least_squares
 import geotrack
 from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
 from geotrack.estimate import (
+    DISPUTE_SHARE,
     EstimateOptions,
     EstimateRound,
     EstimateStatus,
+    SurfaceEstimate,
     _choose,
     _estimate,
     estimate_surface,
+    image_pull,
     photometric_criterion,
 )
 from geotrack.fitting import DegenerateFitError
@@ -79,7 +84,7 @@ class FakeTracker:
             qs.append(evidence + np.linalg.solve(lhs, rhs))
             if callback is not None:
                 callback(t)
-        return SimpleNamespace(qpos=np.array(qs), status="ok")
+        return SimpleNamespace(qpos=np.array(qs), status="ok", diagnostics=())
 
 
 FRAMES = np.zeros((60, 2, 2, 3), np.uint8)  # only the length matters to the fake
@@ -573,3 +578,98 @@ def test_the_newton_criterion_takes_the_most_stationary_run():
     # without Newton steps (the alternation) it chooses as "photometric"
     nan = [_round(1, 1.0, np.nan, 2e-4), _round(2, 1.1, np.nan, 1e-4)]
     assert _choose(nan, EstimateOptions()).index == 1
+
+
+def _pulled(pulls, status=None):
+    """A TrackResult whose frames have the image pulls ``pulls`` (pixels); all OK, or
+    ``status`` for the last frame."""
+    from geotrack.tracker import FrameDiagnostics, FrameStatus, track_result
+
+    diags = [
+        FrameDiagnostics(1, 0.01, 100, 1e-4, FrameStatus.OK, 0.0, image_pull_off_px=p)
+        for p in pulls
+    ]
+    if status is not None:
+        diags[-1] = dataclasses.replace(diags[-1], status=status, issues=("photometric",))
+    return track_result(np.zeros((len(pulls), 3)), diags)
+
+
+def test_review_degrades_every_frame_when_the_image_disputes_the_surface(caplog):
+    from geotrack.tracker import ISSUES, FrameStatus, TrackStatus
+
+    assert ISSUES["surface_disputed"][0] is FrameStatus.DEGRADED
+    est = SurfaceEstimate(None, None, (), EstimateStatus.CONVERGED, 0, "initial", None, "",
+                          dispute_px=0.2)  # fmt: skip
+    # 3 of 20 frames (15 %, more than DISPUTE_SHARE) pulled harder than 0.2 px
+    pulls = [np.nan] + [0.05] * 16 + [0.3] * 3
+    with caplog.at_level(logging.WARNING, logger="geotrack.estimate"):
+        reviewed = est.review(_pulled(pulls))
+    assert reviewed.status is TrackStatus.DEGRADED
+    assert all(d.status is FrameStatus.DEGRADED for d in reviewed.diagnostics)
+    assert all(d.issues == ("surface_disputed",) for d in reviewed.diagnostics)
+    assert image_pull(_pulled(pulls)) == pytest.approx(0.3)  # the 0.9 quantile of 19 pulls
+    assert "off it by 0.3 px or more" in caplog.text and "surface_disputed" in caplog.text
+    # a LOST frame stays LOST, with the dispute added to its issues
+    lost = est.review(_pulled(pulls, status=FrameStatus.LOST)).diagnostics[-1]
+    assert lost.status is FrameStatus.LOST and lost.issues == ("photometric", "surface_disputed")
+
+
+def test_review_leaves_an_undisputed_track_as_it_is():
+    est = SurfaceEstimate(None, None, (), EstimateStatus.CONVERGED, 0, "initial", None, "",
+                          dispute_px=0.2)  # fmt: skip
+    for pulls in (
+        [np.nan] + [0.05] * 17 + [0.3] * 2,  # 2 of 20 = DISPUTE_SHARE, not more
+        [np.nan] * 20,  # no constraint rows: no pull measured, nothing to dispute
+        [0.19] * 20,  # below the threshold everywhere
+    ):
+        track = _pulled(pulls)
+        assert est.review(track) is track
+    assert image_pull(_pulled([np.nan] + [0.05] * 17 + [0.3] * 2)) == pytest.approx(0.1)
+    assert np.isnan(image_pull(_pulled([np.nan] * 20)))
+    assert DISPUTE_SHARE == 0.1
+    never = SurfaceEstimate(None, None, (), EstimateStatus.CONVERGED, 0, "initial", None, "",
+                            dispute_px=math.inf)  # fmt: skip
+    track = _pulled([5.0] * 20)
+    assert never.review(track) is track
+    # a surface the first pose fixes (zero covariance) was not estimated: never disputed
+    fixed = dataclasses.replace(est, parameters=("offset",), covariance=np.zeros((1, 1)))
+    assert fixed.review(track) is track
+    free = dataclasses.replace(fixed, covariance=np.full((1, 1), 1e-6))
+    assert free.review(track).status.name == "DEGRADED"
+    with pytest.raises(GeoTrackError, match="dispute_px must be a positive number"):
+        EstimateOptions(dispute_px=0.0)
+    assert EstimateOptions(dispute_px=math.inf).dispute_px == math.inf
+
+
+@pytest.mark.slow
+def test_the_image_disputes_a_wrong_circle_and_not_the_true_one(arm):
+    """The review on a scene it was not chosen on (the threshold comes from the door): the
+    palm circle of the joint test at 320x240, tracked at weight 1 with the true circle and
+    with one whose hinge is 40 mm off (through the same first palm position)."""
+    from geotrack.tracker import FrameStatus, TrackStatus
+
+    camera = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], 320, 240)
+    qpos = _palm_on_circle(30)
+    frames = render_clip(arm, camera, qpos)
+    p0 = _palms(arm, qpos)[0]
+    review = SurfaceEstimate(None, None, (), EstimateStatus.CONVERGED, 0, "initial", None, "",
+                             dispute_px=EstimateOptions().dispute_px).review  # fmt: skip
+    pulls = {}
+    for off in (0.0, 0.04):
+        centre = np.array([0.0, off, 0.0])
+        circle = Curve(Cylinder(centre, [0, 0, 1], np.hypot(*(p0[:2] - centre[:2]))),
+                       Plane([0, 0, 1], p0[2]))  # fmt: skip
+        cons = [geotrack.SiteConstraint("palm", s, 1.0) for s in (circle.a, circle.b)]
+        track = geotrack.track(frames, camera, arm, qpos[0], constraints=cons)
+        pulls[off] = image_pull(track)
+        reviewed = review(track)
+        if off == 0.0:
+            assert reviewed is track
+        else:
+            assert reviewed.status is TrackStatus.DEGRADED
+            assert all("surface_disputed" in d.issues for d in reviewed.diagnostics)
+            assert all(d.status is not FrameStatus.OK for d in reviewed.diagnostics)
+    # Measured 2026-12-21: pull off the circle 0.048 px with the true circle, 0.87 px with
+    # the hinge 40 mm off (palm 0.24 and 16.5 mm mean). Bars: 2x the first, 0.6x the second.
+    assert pulls[0.0] < 0.1
+    assert pulls[0.04] > 0.5
