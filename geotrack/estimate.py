@@ -361,9 +361,24 @@ class SurfaceEstimate:
         four known sites) was not estimated and is not disputed. ``track`` is returned
         unchanged when there is no dispute; ``SurfaceEstimate.track`` is already reviewed.
         """
+        from geotrack.tracker import frame_status, track_result
+
         if self.covariance is not None and np.all(np.sqrt(np.diag(self.covariance)) < 1e-9):
             return track  # nothing was estimated: the first pose fixes the surface
-        return review_track(track, self.dispute_px)
+        pull = image_pull(track)
+        if not pull > self.dispute_px:  # NaN: nothing measured, nothing disputed
+            return track
+        _log.warning(
+            "estimate_surface: the image disputes the estimated surface: in the worst %.0f %% "
+            "of the frames it would pull a constrained site off it by %.3g px or more "
+            "(dispute_px %.3g); every frame is DEGRADED (surface_disputed)",
+            100 * DISPUTE_SHARE, pull, self.dispute_px,
+        )  # fmt: skip
+        diags = []
+        for d in track.diagnostics:
+            issues = tuple(dict.fromkeys(d.issues + ("surface_disputed",)))
+            diags.append(dataclasses.replace(d, issues=issues, status=frame_status(issues)))
+        return track_result(track.qpos, diags)
 
     @property
     def distances(self) -> np.ndarray:
@@ -684,26 +699,6 @@ def _estimate(
         message, opt.method, _criterion_used(rounds, opt), names, cov, opt.dispute_px,
     )  # fmt: skip
     return dataclasses.replace(est, track=est.review(est.track))
-
-
-def review_track(track, dispute_px: float):
-    """:meth:`SurfaceEstimate.review` with the threshold given (pixels)."""
-    from geotrack.tracker import frame_status, track_result
-
-    pull = image_pull(track)
-    if not pull > dispute_px:  # NaN: nothing measured, nothing disputed
-        return track
-    _log.warning(
-        "estimate_surface: the image disputes the estimated surface: in the worst %.0f %% "
-        "of the frames it would pull a constrained site off it by %.3g px or more "
-        "(dispute_px %.3g); every frame is DEGRADED (surface_disputed)",
-        100 * DISPUTE_SHARE, pull, dispute_px,
-    )  # fmt: skip
-    diags = []
-    for d in track.diagnostics:
-        issues = tuple(dict.fromkeys(d.issues + ("surface_disputed",)))
-        diags.append(dataclasses.replace(d, issues=issues, status=frame_status(issues)))
-    return track_result(track.qpos, diags)
 
 
 def _choose(rounds, opt: EstimateOptions) -> EstimateRound:

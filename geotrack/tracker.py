@@ -1635,10 +1635,12 @@ class Tracker:
         sites = list(dict.fromkeys(c.site for c in self._now))
         p, jac = self.body.site_jacobians(q, sites)
         move = jac @ dq
+        normals: dict[str, list] = {s: [] for s in sites}  # every row holding each site
+        for c in self._now:
+            normals[c.site].append(c.surface.linear_rows(p[sites.index(c.site)][None])[0][0])
         off = np.empty_like(move)
-        for i, site in enumerate(sites):  # the normals of every row holding this site
-            rows = [c.surface.linear_rows(p[i : i + 1])[0][0] for c in self._now if c.site == site]
-            basis = scipy.linalg.orth(np.concatenate(rows).T)  # (3, r), orthonormal
+        for i, site in enumerate(sites):
+            basis = scipy.linalg.orth(np.concatenate(normals[site]).T)  # (3, r), orthonormal
             off[i] = basis @ (basis.T @ move[i])
         pulls, pulls_off = [], []
         for cam in self.cameras:
