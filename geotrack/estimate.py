@@ -142,8 +142,9 @@ class EstimateOptions:
     tracker : TrackerOptions or None
         Tracker options for every run (None: ``TrackerOptions()``).
     max_rounds : int
-        Largest number of constrained tracking runs (joint: the scan's included; 24 is
-        what the door's dev seeds were measured with — plain steps need 8–24 runs there).
+        Largest number of constrained tracking runs (joint: the scans' included; 28 = the
+        start, 4 radii, 4 turns and 19 steps, as many steps as the 24 the door's dev seeds
+        were first measured with before the turn scan — plain steps need 3–19 there).
     line_search : bool
         joint: choose each step's length by the photometric residual (the earlier default)
         instead of taking the Gauss–Newton step (module docstring).
@@ -164,10 +165,19 @@ class EstimateOptions:
     scan : tuple of float
         joint, curved families with an exact anchor: before the local steps, the start
         surface and the surfaces with the same tangent plane at frame 0's (first) site and
-        the radius times each factor are tracked; the one with the clearly lowest
-        photometric residual is the start (() : no scan). Measured on the door, seed 7: a
-        gradient-only start 80 mm short in radius led the local steps along a valley of
-        nearly as good circles (the hinge 117 mm off after 14 runs).
+        the radius times each factor are tracked; a scanned surface replaces the best so
+        far when its photometric residual is clearly lower *and* its pull off the
+        constraints (:func:`image_pull`) smaller; the best is the start (() : no scan).
+        Measured on the door, seed 7: a gradient-only start 80 mm short in radius led the
+        local steps along a valley of nearly as good circles (the hinge 117 mm off after
+        14 runs).
+    turn_deg : tuple of float
+        joint, curved families with an exact anchor, after the radius scan: its best
+        surface turned about the line through frame 0's (first) site by each angle
+        (degrees; about a cylinder's or circle's axis, which moves the axis line sideways;
+        about both tangent directions for a sphere), chosen by the same rule (() : no
+        turns). A start whose tangent at the first site is off sits in a valley the local
+        steps follow away from the surface (docs/section3.md, "The turn scan").
     photometric_tie : float
         Photometric residuals within this fraction of each other are equal (the image
         cannot tell them apart): the joint line search then takes the step its quadratic
@@ -191,13 +201,14 @@ class EstimateOptions:
     criterion: str = "newton"
     weight: float = 0.3
     tracker: object = None
-    max_rounds: int = 24
+    max_rounds: int = 28
     line_search: bool = False
     rtol: float = 0.01
     tol_m: float = 2e-4
     max_step_m: float = 0.03
     anchor: float = math.inf
     scan: tuple = (0.7, 0.85, 1.2, 1.4)
+    turn_deg: tuple = (-8.0, -4.0, 4.0, 8.0)
     photometric_tie: float = 5e-3
     loss: str = "soft_l1"
     f_scale: float = 0.01
@@ -227,6 +238,13 @@ class EstimateOptions:
         if not all(isinstance(f, int | float) and f > 0 and np.isfinite(f) for f in scan):
             raise GeoTrackError(f"EstimateOptions.scan must be positive factors; got {self.scan!r}")
         object.__setattr__(self, "scan", tuple(float(f) for f in scan))
+        turn = tuple(self.turn_deg)
+        if not all(isinstance(a, int | float) and np.isfinite(a) and 0 < abs(a) < 90 for a in turn):
+            raise GeoTrackError(
+                f"EstimateOptions.turn_deg must be angles in degrees, nonzero and within "
+                f"(-90, 90); got {self.turn_deg!r}"
+            )
+        object.__setattr__(self, "turn_deg", tuple(float(a) for a in turn))
         if not (isinstance(self.photometric_tie, int | float) and 0 <= self.photometric_tie < 1):
             raise GeoTrackError(
                 f"EstimateOptions.photometric_tie must be in [0, 1); got {self.photometric_tie!r}"
@@ -832,6 +850,51 @@ def _rescaled(surface, point, factor):
     return Sphere(point - factor * v, factor * float(np.linalg.norm(v)))
 
 
+def _turned(surface, point, axis, angle):
+    """The surface turned rigidly by ``angle`` (rad) about the line through ``point`` along
+    the unit vector ``axis`` (a circle's plane keeps its normal when ``axis`` is it)."""
+    k = np.asarray(axis, float)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    R = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+
+    def move(x):
+        return point + R @ (np.asarray(x, float) - point)
+
+    if isinstance(surface, Curve):
+        return Curve(_turned(surface.a, point, k, angle), _turned(surface.b, point, k, angle))
+    if isinstance(surface, Cylinder):
+        return Cylinder(move(surface.point), R @ surface.axis, surface.radius)
+    if isinstance(surface, Sphere):
+        return Sphere(move(surface.center), surface.radius)
+    return Plane.through(move(surface.normal * surface.offset), R @ surface.normal)
+
+
+def _turn_axes(surface, point) -> tuple:
+    """The axes :func:`_turned` turns a curved start about in the turn scan: a cylinder's
+    (or circle's) own axis, which moves the axis line sideways and keeps its direction and
+    the circle's plane; for a sphere the two directions of the tangent plane at ``point``."""
+    if isinstance(surface, Curve):
+        return _turn_axes(surface.a, point)
+    if isinstance(surface, Cylinder):
+        return (surface.axis,)
+    n = _unit(point - surface.center, "sphere radius vector")
+    u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    u /= np.linalg.norm(u)
+    return (u, np.cross(n, u))
+
+
+def _image_prefers(cand: EstimateRound, best: EstimateRound, tie: float) -> bool:
+    """Whether a scanned surface replaces the best so far: the image prefers it on both
+    counts, a photometric residual clearly lower (by more than ``tie``, relative) and a
+    smaller pull off the constraints (:func:`image_pull`; ignored where either run has
+    none). Dev seeds 0-19 of the door: the photometric residual alone took seed 4 from
+    a circle 102 mm off to one 129 mm off (its pull rose from 0.25 to 0.47 px), and the
+    local steps ended 139 mm off instead of 3.5 mm (docs/section3.md, "The turn scan")."""
+    if not cand.photometric < best.photometric * (1 - tie):
+        return False
+    return not (cand.pull_px >= best.pull_px)  # NaN on either side: the residual decides
+
+
 def _joint(ctx: _Context, surface, run, round_of):
     """Gauss–Newton on the shared block with steps chosen by the image (joint_estimate),
     after a scan of the start's curvature (``EstimateOptions.scan``)."""
@@ -854,21 +917,29 @@ def _joint(ctx: _Context, surface, run, round_of):
     if hard:
         chart = chart_for(surface, ctx.family, ctx.direction)
         surface = chart.surface(project_onto(chart, np.zeros(chart.k)))
-    if hard and opt.scan and ctx.family != "plane":
+    if hard and (opt.scan or opt.turn_deg) and ctx.family != "plane":
         # a short or depth-bound arc leaves the curvature poorly determined, and a start far
-        # off sits in a valley the local steps follow: let the image choose the curvature
+        # off sits in a valley the local steps follow: let the image choose the start
         start = run(len(rounds) + 1, surface)
         rounds.append(round_of(len(rounds) + 1, surface, start, float("nan"), accepted=False))
         known[id(surface)] = start
-        best, f_best = surface, rounds[-1].photometric
-        for factor in opt.scan:
-            cand = _rescaled(surface, p0[0], factor)
+        best = rounds[-1]
+
+        def scan(cand):
+            nonlocal best
             result = run(len(rounds) + 1, cand)
             rounds.append(round_of(len(rounds) + 1, cand, result, float("nan"), accepted=False))
             known[id(cand)] = result
-            if rounds[-1].photometric < f_best * (1 - opt.photometric_tie):
-                best, f_best = cand, rounds[-1].photometric
-        surface = best
+            if _image_prefers(rounds[-1], best, opt.photometric_tie):
+                best = rounds[-1]
+
+        for factor in opt.scan:
+            scan(_rescaled(surface, p0[0], factor))
+        scanned = best.surface
+        for axis in _turn_axes(scanned, p0[0]) if opt.turn_deg else ():
+            for angle in opt.turn_deg:
+                scan(_turned(scanned, p0[0], axis, math.radians(angle)))
+        surface = best.surface
     chart = chart_for(surface, ctx.family, ctx.direction)
 
     def evaluate(x):

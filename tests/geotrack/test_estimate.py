@@ -29,6 +29,8 @@ from geotrack.estimate import (
     SurfaceEstimate,
     _choose,
     _estimate,
+    _turn_axes,
+    _turned,
     estimate_surface,
     image_pull,
     photometric_criterion,
@@ -425,6 +427,8 @@ def test_joint_estimation_end_to_end_door_circle(arm):
     # 0.79 mm and 0.76 mm. Re-measured 2026-12-21 (edge margin; plain Gauss-Newton steps,
     # criterion "newton"): the first Newton step after the scan (round 6) is 1.33 mm and
     # 1.33 mm short, and its own Newton step (0.09 mm) ends the iteration; palm 0.31 mm.
+    # With the turn scan (2026-12-21) the same: the four turned starts (41-82 mm off)
+    # score 1.4-20x worse than the start, and the step is round 10.
     # The circle passes through the known first position exactly.
     # Bars: the first measurement + 2 mm; height to round-off.
     np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
@@ -472,7 +476,9 @@ def test_joint_estimation_with_two_cameras(arm):
     # 1.5 mm long, palm error 1.4 mm; one camera (the front one): 3.6 / 1.6 / 2.1 mm.
     # Re-measured 2026-12-20 with the edge margin (3 px on an arm 12-18 px wide): 5.05 mm,
     # 5.05 mm short, palm 0.91 mm; one camera 3.56 / 0.34 / 1.95 mm: the tracks are better,
-    # the two-camera circle worse. Bars: measured + 2 mm; height to round-off (the anchor).
+    # the two-camera circle worse. With the turn scan (2026-12-21) the two-camera circle is
+    # the same; one camera 2.75 / 1.23 / 1.92 mm. Bars: measured + 2 mm; height to
+    # round-off (the anchor).
     np.testing.assert_array_equal(cyl.axis, [0, 0, 1])
     assert np.hypot(*cyl.point[:2]) < 0.0071
     assert abs(cyl.radius - radius) < 0.0071
@@ -483,7 +489,8 @@ def test_joint_estimation_with_two_cameras(arm):
     # constant-velocity prediction: centre 4.7 / 9.5 mm, radius 10.3 mm; one camera
     # 12.4 / 24.9 / 27.2 mm (0.38x). Holding the last pose gave 1.5 / 2.9 / 3.2 against
     # 14 / 27 / 30 mm (0.11x) for the same circle within 0.4 mm. With the edge margin
-    # (2026-12-20): 15.5 / 7.1 / 14.3 mm against 28.1 / 12.9 / 25.7 mm (0.55x). Bar: 0.7x
+    # (2026-12-20): 15.5 / 7.1 / 14.3 mm against 28.1 / 12.9 / 25.7 mm (0.55x); with the
+    # turn scan 15.6 / 7.1 / 14.3 against 27.5 / 12.6 / 25.3 mm (0.56x). Bar: 0.7x
     # one camera's (it was half, at 0.38x measured).
     one = estimate_surface(
         clips[0], cameras[0], arm, qpos[0], site="palm", family="circle", direction=(0, 0, 1)
@@ -536,6 +543,9 @@ def test_options_are_checked():
         EstimateOptions(photometric_tie=2.0)
     with pytest.raises(GeoTrackError, match="tracker must be TrackerOptions"):
         EstimateOptions(tracker={"iterations": 2})
+    for turn in ((0.0,), (90,), ("4",)):
+        with pytest.raises(GeoTrackError, match="turn_deg must be angles in degrees"):
+            EstimateOptions(turn_deg=turn)
     body = PointBody({"foot": [0, 0, 0]})
     fake = FakeTracker(body, _on_plane(TRUE_PLANE))
     with pytest.raises(GeoTrackError, match="options must be EstimateOptions"):
@@ -673,3 +683,29 @@ def test_the_image_disputes_a_wrong_circle_and_not_the_true_one(arm):
     # the hinge 40 mm off (palm 0.24 and 16.5 mm mean). Bars: 2x the first, 0.6x the second.
     assert pulls[0.0] < 0.1
     assert pulls[0.04] > 0.5
+
+
+def test_the_turn_scan_turns_the_start_about_the_known_first_site():
+    """The turned candidates pass through the first site, keep their size and (a circle)
+    their plane, and move the axis sideways by radius x angle."""
+    p0 = np.array([0.4, 0.3, 1.0])
+    circle = Curve(Cylinder([0, 0, 0], [0, 0, 1], 0.5), Plane.through(p0, [0, 0, 1]))
+    (axis,) = _turn_axes(circle, p0)
+    turned = _turned(circle, p0, axis, math.radians(8))
+    assert turned.distance(p0[None])[0] < 1e-12
+    assert turned.a.radius == circle.a.radius
+    np.testing.assert_allclose(turned.a.axis, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(turned.b.normal, [0, 0, 1], atol=1e-12)
+    assert abs(turned.b.offset - 1.0) < 1e-12
+    moved = np.linalg.norm(turned.a.point[:2] - circle.a.point[:2])
+    assert abs(moved - 2 * 0.5 * math.sin(math.radians(4))) < 1e-12
+    sphere = Sphere([0, 0, 0], 0.5)
+    q = np.array([0.0, 0.3, 0.4])
+    axes = _turn_axes(sphere, q)
+    assert len(axes) == 2 and abs(axes[0] @ axes[1]) < 1e-12
+    for u in axes:
+        assert abs(u @ q) < 1e-12  # in the tangent plane at q
+        s = _turned(sphere, q, u, math.radians(-4))
+        assert abs(s.signed_distance(q[None])[0]) < 1e-12 and s.radius == 0.5
+    plane = _turned(Plane.through(p0, [0, 0, 1]), p0, np.array([1.0, 0, 0]), 0.1)
+    assert abs(plane.signed_distance(p0[None])[0]) < 1e-12
