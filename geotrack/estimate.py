@@ -348,6 +348,9 @@ class SurfaceEstimate:
         block (a lower bound: residuals taken as independent); None if not computed.
     dispute_px : float
         ``EstimateOptions.dispute_px`` of the estimation (:meth:`review`).
+    sites : tuple of str
+        The sites on the estimated surface; :meth:`review` counts their pull only (empty:
+        every constrained site's).
     """
 
     surface: object
@@ -363,12 +366,15 @@ class SurfaceEstimate:
     parameters: tuple = ()
     covariance: np.ndarray | None = field(default=None)
     dispute_px: float = math.inf
+    sites: tuple = ()
 
     def review(self, track):
         """``track`` (a TrackResult made with this estimate's surface as a constraint) with
         every frame DEGRADED (issue ``surface_disputed``) if the image disputes the surface:
-        if its :func:`image_pull` exceeds ``dispute_px`` (the image would pull a constrained
-        site off its constraints by more in more than ``DISPUTE_SHARE`` of the frames).
+        if its :func:`image_pull` at ``sites`` exceeds ``dispute_px`` (the image would pull a
+        site on the surface off its constraints by more in more than ``DISPUTE_SHARE`` of
+        the frames). Other constrained sites (e.g. feet held as fixed points) do not count:
+        their pull says nothing about this surface.
 
         The surface is one for the whole clip, so a dispute anywhere makes every frame's
         pose suspect. With a wrong surface held at a large weight the tracked site is
@@ -383,12 +389,12 @@ class SurfaceEstimate:
 
         if self.covariance is not None and np.all(np.sqrt(np.diag(self.covariance)) < 1e-9):
             return track  # nothing was estimated: the first pose fixes the surface
-        pull = image_pull(track)
+        pull = image_pull(track, self.sites or None)
         if not pull > self.dispute_px:  # NaN: nothing measured, nothing disputed
             return track
         _log.warning(
             "estimate_surface: the image disputes the estimated surface: in the worst %.0f %% "
-            "of the frames it would pull a constrained site off it by %.3g px or more "
+            "of the frames it would pull a site on it off it by %.3g px or more "
             "(dispute_px %.3g); every frame is DEGRADED (surface_disputed)",
             100 * DISPUTE_SHARE, pull, self.dispute_px,
         )  # fmt: skip
@@ -524,18 +530,31 @@ def photometric_criterion(track) -> float:
     return float(np.mean(np.where(np.isfinite(r2), r2, np.nanmax(r2))))
 
 
-def image_pull(track) -> float:
+def image_pull(track, sites=None) -> float:
     """How hard the image pulls the constrained sites off their constraints in a run: the
     (1 − ``DISPUTE_SHARE``) quantile over frames of ``FrameDiagnostics.image_pull_off_px``
-    (pixels; frames without one, such as frame 0, left out; NaN if none). Only the part
+    (pixels; frames without one, such as frame 0, left out; NaN if none); with ``sites``
+    (names) the largest of those sites' own pulls (``image_pull_off_by_site``) instead,
+    frames where none of them is constrained left out. Only the part
     of the pull off the constraint counts: a site that lags along its surface says nothing
     against the surface. With the true surface the image agrees with the constraint and
     the pull stays near the noise; with a wrong one it grows with the surface's error
     (docs/section3.md, "When the estimated surface is wrong")."""
     diags = getattr(track, "diagnostics", ())
-    pulls = np.array([getattr(d, "image_pull_off_px", np.nan) for d in diags], float)
+    pulls = np.array([_pull_at(d, sites) for d in diags], float)
     pulls = pulls[np.isfinite(pulls)]
     return float(np.quantile(pulls, 1 - DISPUTE_SHARE)) if pulls.size else float("nan")
+
+
+def _pull_at(diag, sites) -> float:
+    """One frame's off-constraint pull: of every constrained site, or the largest of
+    ``sites``' own (NaN where none of them is constrained)."""
+    total = float(getattr(diag, "image_pull_off_px", np.nan))
+    by_site = getattr(diag, "image_pull_off_by_site", ())
+    if sites is None or not by_site:
+        return total
+    own = [px for site, px in by_site if site in sites]
+    return max(own) if own else float("nan")
 
 
 # -- the entry point ----------------------------------------------------------------------
@@ -697,7 +716,7 @@ def _estimate(
         dist = surf.distance(_trajectory(result.qpos, model, sites))
         return EstimateRound(
             index, surf, float(dist.mean()), float(dist.max()), rms, result,
-            photometric_criterion(result), pull_px=image_pull(result), **kw,
+            photometric_criterion(result), pull_px=image_pull(result, sites), **kw,
         )  # fmt: skip
 
     context = _Context(frames, camera, model, q0, sites, family, d, opt)
@@ -714,7 +733,7 @@ def _estimate(
         names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
     est = SurfaceEstimate(
         best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
-        message, opt.method, _criterion_used(rounds, opt), names, cov, opt.dispute_px,
+        message, opt.method, _criterion_used(rounds, opt), names, cov, opt.dispute_px, sites,
     )  # fmt: skip
     return dataclasses.replace(est, track=est.review(est.track))
 

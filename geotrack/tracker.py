@@ -450,6 +450,9 @@ class FrameDiagnostics:
     image_pull_off_px : float, the part of that move off the site's constraints (along the
         normals of their rows, i.e. what the constraints forbid; a move along a surface or
         curve is left out), pixels (NaN without constraints)
+    image_pull_off_by_site : tuple of (str, float), that off-constraint pull per constrained
+        site, pixels; ``image_pull_off_px`` is the largest (:func:`geotrack.estimate.image_pull`
+        counts an estimated surface's own sites only)
     active_limits : tuple of str, joints held at a limit by the last solve
     rekeyed : tuple of str, bodies re-keyed after this frame
     sensitivity_m : float, how far the residual left at the final pose could move the body
@@ -478,6 +481,7 @@ class FrameDiagnostics:
     texture: float = float("nan")
     image_pull_px: float = float("nan")
     image_pull_off_px: float = float("nan")
+    image_pull_off_by_site: tuple = ()
     active_limits: tuple = ()
     rekeyed: tuple = ()
     sensitivity_m: float = float("nan")
@@ -1154,6 +1158,7 @@ class Tracker:
             texture=fit["texture"] / self._texture_first,
             image_pull_px=fit["pull_px"],
             image_pull_off_px=fit["pull_off_px"],
+            image_pull_off_by_site=fit["pull_off_by_site"],
             active_limits=fit["active_limits"],
             sensitivity_m=fit["sensitivity"],
             site_sensitivity_m=fit["site_sensitivity"],
@@ -1532,6 +1537,7 @@ class Tracker:
             texture=float("nan"),
             pull_px=float("nan"),
             pull_off_px=float("nan"),
+            pull_off_by_site=(),
             active_limits=(),
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
@@ -1563,10 +1569,10 @@ class Tracker:
             ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
-        pull = pull_off = np.nan
+        pull, pull_off, by_site = np.nan, np.nan, ()
         if self._now:
             weighted_r = [p["rho"] * p["r"] for p in parts]
-            pull, pull_off = self._image_pull(q, M_pix, mu, A_last, weighted_r)
+            pull, pull_off, by_site = self._image_pull(q, M_pix, mu, A_last, weighted_r)
         return dict(
             sigma_r=[p["sigma_r"] for p in parts],
             residual=residual,
@@ -1581,6 +1587,7 @@ class Tracker:
             mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,
             pull_off_px=pull_off,
+            pull_off_by_site=by_site,
         )
 
     def _sensitivity(self, q, M, mu, A, rho, jacp, sigma_r) -> dict:
@@ -1619,12 +1626,13 @@ class Tracker:
         share = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
         return dict(sensitivity=body, site_sensitivity=site, seen=share)
 
-    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> tuple[float, float]:
+    def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> tuple[float, float, tuple]:
         """Pixels a constrained site would move if the image alone took one more
         Gauss–Newton step from the final pose (the rows of the last linearisation), and the
         part of that move off the site's constraints (its projection onto the span of the
-        site's constraint normals); each the largest over the sites and views."""
-        nan = (float("nan"), float("nan"))
+        site's constraint normals); each the largest over the sites and views, and the
+        latter per site (``(site, px)`` pairs, the largest over the views)."""
+        nan = (float("nan"), float("nan"), ())
         if M_pix is None or any(len(A) != len(r) for A, r in zip(A_last, weighted_r, strict=True)):
             return nan
         g = sum(A.T @ r for A, r in zip(A_last, weighted_r, strict=True))
@@ -1642,13 +1650,15 @@ class Tracker:
         for i, site in enumerate(sites):
             basis = scipy.linalg.orth(np.concatenate(normals[site]).T)  # (3, r), orthonormal
             off[i] = basis @ (basis.T @ move[i])
-        pulls, pulls_off = [], []
+        pulls, pulls_off = [], []  # per view: (n_sites,)
         for cam in self.cameras:
             uv = cam.project_camera(cam.to_camera(p))
             for v, out in ((move, pulls), (off, pulls_off)):
                 du = cam.project_camera(cam.to_camera(p + v)) - uv
-                out.append(np.max(np.linalg.norm(du, axis=1)))
-        return float(np.max(pulls)), float(np.max(pulls_off))
+                out.append(np.linalg.norm(du, axis=1))
+        per_site = np.max(pulls_off, axis=0)
+        by_site = tuple((s, float(v)) for s, v in zip(sites, per_site, strict=True))
+        return float(np.max(pulls)), float(np.max(per_site)), by_site
 
 
 def _robust_scale(a: np.ndarray, floor: float) -> float:

@@ -651,6 +651,34 @@ def test_review_leaves_an_undisputed_track_as_it_is():
     assert EstimateOptions(dispute_px=math.inf).dispute_px == math.inf
 
 
+def test_review_counts_only_the_estimated_surfaces_own_sites():
+    """A foot held as a fixed point that the image pulls hard says nothing about the
+    grip's estimated circle: only the estimate's sites count."""
+    from geotrack.tracker import FrameDiagnostics, FrameStatus, track_result
+
+    def frame(grip, foot):
+        by_site = tuple((s, v) for s, v in (("grip", grip), ("foot", foot)) if v is not None)
+        total = max((v for _, v in by_site), default=np.nan)
+        return FrameDiagnostics(
+            1, 0.01, 100, 1e-4, FrameStatus.OK, 0.0,
+            image_pull_off_px=total, image_pull_off_by_site=by_site,
+        )  # fmt: skip
+
+    diags = [frame(None, None)] + [frame(0.05, 0.8)] * 18 + [frame(None, 0.9)]
+    track = track_result(np.zeros((20, 3)), diags)
+    assert image_pull(track) == pytest.approx(0.8)
+    assert image_pull(track, ["grip"]) == pytest.approx(0.05)  # the last frame has no grip
+    assert image_pull(track, ["foot", "grip"]) == pytest.approx(0.8)
+    assert np.isnan(image_pull(track, ["hand"]))
+    est = SurfaceEstimate(None, None, (), EstimateStatus.CONVERGED, 0, "initial", None, "",
+                          dispute_px=0.3, sites=("grip",))  # fmt: skip
+    assert est.review(track) is track
+    everyone = dataclasses.replace(est, sites=())
+    assert everyone.review(track).status.name == "DEGRADED"
+    # diagnostics without per-site pulls fall back to the largest
+    assert image_pull(_pulled([np.nan] + [0.4] * 19), ["grip"]) == pytest.approx(0.4)
+
+
 @pytest.mark.slow
 def test_the_image_disputes_a_wrong_circle_and_not_the_true_one(arm):
     """The review on a scene it was not chosen on (the threshold comes from the door): the
@@ -672,6 +700,10 @@ def test_the_image_disputes_a_wrong_circle_and_not_the_true_one(arm):
         cons = [geotrack.SiteConstraint("palm", s, 1.0) for s in (circle.a, circle.b)]
         track = geotrack.track(frames, camera, arm, qpos[0], constraints=cons)
         pulls[off] = image_pull(track)
+        # one constrained site: its own pull is the total, frame by frame
+        for d in track.diagnostics[1:]:
+            assert d.image_pull_off_by_site == (("palm", d.image_pull_off_px),)
+        assert image_pull(track, ["palm"]) == pulls[off]
         reviewed = review(track)
         if off == 0.0:
             assert reviewed is track
