@@ -916,7 +916,8 @@ def _image_prefers(cand: EstimateRound, best: EstimateRound, tie: float) -> bool
 
 def _joint(ctx: _Context, surface, run, round_of):
     """Gauss–Newton on the shared block with steps chosen by the image (joint_estimate),
-    after a scan of the start's curvature (``EstimateOptions.scan``)."""
+    after a scan of the start's curvature and of its turns about the first site
+    (``EstimateOptions.scan``, ``turn_deg``)."""
     from geotrack.joint_estimate import anchor_projection, chart_for, solve_joint
 
     opt = ctx.options
