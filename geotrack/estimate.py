@@ -157,6 +157,12 @@ class EstimateOptions:
         (direction parameters times the trajectory's RMS extent).
     max_step_m : float
         joint: the largest change of the surface per trial run, metres (same measure).
+    secant_max : float
+        joint, plain steps: from the second step on, the part of the Gauss–Newton step
+        along the direction just travelled is lengthened by the secant of the last two
+        Newton steps, at most this many times, and only while the two runs agree on the
+        direction (:func:`geotrack.joint_estimate.secant_step`; 1: plain steps).
+        docs/section3.md, "The secant".
     anchor : float
         joint: weight of frame 0's site rows relative to one frame's, times the number of
         frames (1: as much as the whole trajectory); ``inf`` (default): the surface passes
@@ -206,6 +212,7 @@ class EstimateOptions:
     rtol: float = 0.01
     tol_m: float = 2e-4
     max_step_m: float = 0.03
+    secant_max: float = 4.0
     anchor: float = math.inf
     scan: tuple = (0.7, 0.85, 1.2, 1.4)
     turn_deg: tuple = (-8.0, -4.0, 4.0, 8.0)
@@ -258,6 +265,11 @@ class EstimateOptions:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and np.isfinite(v) and v > 0):
                 raise GeoTrackError(f"EstimateOptions.{name} must be a positive number; got {v!r}")
+        v = self.secant_max
+        if not (isinstance(v, int | float) and not isinstance(v, bool) and 1 <= v < math.inf):
+            raise GeoTrackError(
+                f"EstimateOptions.secant_max must be a number >= 1 (1: plain steps); got {v!r}"
+            )
         if not (isinstance(self.anchor, int | float) and self.anchor >= 0):
             raise GeoTrackError(
                 f"EstimateOptions.anchor must be a number >= 0 (inf: exact); got {self.anchor!r}"
@@ -986,14 +998,15 @@ def _joint(ctx: _Context, surface, run, round_of):
         project=(lambda x: project_onto(chart, x)) if hard else None,
         log=lambda m: _log.debug("estimate_surface: %s", m),
         line_search=opt.line_search,
+        secant_max=opt.secant_max,
     )
     by_track = {id(ev.track): ev for ev in evals}
     rounds = [
         _replace_round(r, by_track[id(r.track)]) if id(r.track) in by_track else r for r in rounds
     ]
     status = EstimateStatus.MAX_ROUNDS if why.startswith("max_rounds") else EstimateStatus.CONVERGED
-    if status is EstimateStatus.MAX_ROUNDS:
-        why += "; raise max_rounds"
+    if status is EstimateStatus.MAX_ROUNDS:  # the scans count: say the option's budget
+        why = f"max_rounds={opt.max_rounds} runs{why.split(' runs', 1)[1]}; raise max_rounds"
 
     def terms_of(r):
         return (chart, terms[id(r.track)]) if id(r.track) in terms else None

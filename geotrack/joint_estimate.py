@@ -88,6 +88,7 @@ __all__ = [
     "anchor_projection",
     "JointEvaluation",
     "newton_length",
+    "secant_step",
     "solve_joint",
 ]
 
@@ -464,6 +465,43 @@ def newton_length(chart: Chart, step: np.ndarray, extent_m: float) -> float:
     return float(np.max(np.abs(np.where(chart.angular, extent_m, 1.0) * step), initial=0.0))
 
 
+def secant_step(
+    chart: Chart,
+    previous: JointEvaluation,
+    current: JointEvaluation,
+    extent_m: float,
+    most: float,
+    min_cos: float = 0.7,
+) -> np.ndarray:
+    """The Newton step at ``current`` with its part along the last move lengthened by the
+    secant: a step that covers only a fraction β of the way leaves a Newton step that
+    shrinks by β per unit moved, so ``β = (d_prev − d_cur)·u / |Δx|`` along the unit
+    direction ``u`` of the move ``Δx = x_cur − x_prev``, and the root of that line lies
+    ``(d_cur·u) / β`` ahead. The factor ``1/β`` is clipped to ``[1, most]``, and it is 1
+    (the plain step) unless the Newton step still points on along the move (cosine above
+    ``min_cos``) and shrank along it (β > 0): a step is only ever lengthened, along a
+    direction two runs agree on. Lengths in the chart's metres (:func:`newton_length`).
+
+    This is the one-dimensional secant (Aitken's Δ² process, Anderson acceleration with
+    one previous iterate, restricted to lengthening) on the fixed-point map "take the Newton
+    step". It matters because the tracked poses are not the inner minimum the Schur
+    complement assumes: each run's curvature is too stiff and its step too short, by a
+    factor the runs themselves measure (door-full dev seeds: the Newton step shrank by
+    1–15 % per run, and the hinge moved 2–3 mm per run when 50–70 mm off).
+    """
+    scale = np.where(chart.angular, extent_m, 1.0)
+    dx = (current.x - previous.x) * scale
+    d_prev = previous.terms.newton * scale
+    d_cur = current.terms.newton * scale
+    n = float(np.linalg.norm(dx))
+    along = float(d_cur @ dx) / max(n, 1e-300)
+    if n == 0.0 or along <= min_cos * float(np.linalg.norm(d_cur)):
+        return current.terms.newton
+    beta = float((d_prev - d_cur) @ dx) / n**2
+    factor = 1.0 if beta <= 0 else float(np.clip(1.0 / beta, 1.0, most))
+    return current.terms.newton + (factor - 1.0) * along * (dx / n) / scale
+
+
 def solve_joint(
     evaluate: Callable[[np.ndarray], tuple[object, JointTerms]],
     chart: Chart,
@@ -479,6 +517,7 @@ def solve_joint(
     project: Callable[[np.ndarray], np.ndarray] | None = None,
     log: Callable[[str], None] | None = None,
     line_search: bool = False,
+    secant_max: float = 1.0,
 ) -> tuple[list[JointEvaluation], str]:
     """Gauss–Newton on the surface block (module doc).
 
@@ -490,7 +529,10 @@ def solve_joint(
     ``line_search=False`` (default, as :class:`geotrack.estimate.EstimateOptions`): plain
     Gauss–Newton steps, each the Newton step shortened to at most ``max_step_m``; every
     run is accepted; stops when the Newton step is below ``tol_m`` or after ``max_runs``
-    runs (``merit``, ``rtol``, ``tie`` and ``expand`` are not used).
+    runs (``merit``, ``rtol``, ``tie`` and ``expand`` are not used). With ``secant_max``
+    above 1, from the second step on the step's part along the direction just travelled is
+    lengthened by the secant of the Newton steps (:func:`secant_step`), at most that many
+    times.
 
     ``line_search=True``: the step lengths are chosen by the image. Each iteration follows
     the Newton direction ``d``: ``α = 1``, then ``expand``
@@ -575,6 +617,7 @@ def solve_joint(
         return out
 
     current = run(np.zeros(chart.k), accepted=True)
+    previous = None
     if not line_search:
         while True:
             if current.step < tol_m:
@@ -582,7 +625,11 @@ def solve_joint(
             if len(evals) >= max_runs:
                 return evals, f"max_rounds={max_runs} runs, Newton step {current.step * 1e3:.3g} mm"
             d = current.terms.newton
-            current = run(current.x + min(1.0, max_step_m / current.step) * d, accepted=True)
+            if previous is not None and secant_max > 1.0:
+                d = secant_step(chart, previous, current, extent_m, secant_max)
+            length = newton_length(chart, d, extent_m)
+            previous = current
+            current = run(current.x + min(1.0, max_step_m / max(length, 1e-300)) * d, accepted=True)
             say(f"step to x = {np.round(current.x * 1e3, 3)}")
     f_cur = merit(current.track)
     while True:

@@ -546,6 +546,9 @@ def test_options_are_checked():
     for turn in ((0.0,), (90,), ("4",)):
         with pytest.raises(GeoTrackError, match="turn_deg must be angles in degrees"):
             EstimateOptions(turn_deg=turn)
+    for most in (0.5, float("inf"), True):
+        with pytest.raises(GeoTrackError, match="secant_max must be a number >= 1"):
+            EstimateOptions(secant_max=most)
     body = PointBody({"foot": [0, 0, 0]})
     fake = FakeTracker(body, _on_plane(TRUE_PLANE))
     with pytest.raises(GeoTrackError, match="options must be EstimateOptions"):

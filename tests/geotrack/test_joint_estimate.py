@@ -15,12 +15,14 @@ import pytest
 import geotrack
 from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
 from geotrack.joint_estimate import (
+    JointTerms,
     _pixel_normals,
     anchor_projection,
     chart_for,
     image_information,
     joint_terms,
     newton_length,
+    secant_step,
     solve_joint,
 )
 from tests.geotrack.conftest import ARM_Q0, look_at, render_clip
@@ -187,6 +189,52 @@ def test_outer_iteration_finds_the_profile_minimum(line_search):
     if not line_search:  # every run is a step; the last one is the stationary point
         assert all(e.accepted for e in evals)
         assert evals[-1].step < 1e-6 and abs(evals[-1].surface.offset - d_star) < 1e-5
+
+
+def _short_steps(chart, target, beta):
+    """evaluate(x) whose Newton step covers only ``beta`` of the way to ``target`` (the
+    tracked poses absorbing part of each move, as on the door-full scene)."""
+    k = chart.k
+
+    def evaluate(x):
+        newton = beta * (np.asarray(target) - x)
+        return SimpleNamespace(), JointTerms(np.zeros(k), np.eye(k), newton, np.eye(k), 0.0, 1, 1)
+
+    return evaluate
+
+
+def test_the_secant_lengthens_steps_that_fall_short():
+    """Newton steps that cover a tenth of the way: plain steps are still 3.8 mm short after
+    30 runs; the secant measures the shortfall from two runs and lands on the target."""
+    chart = chart_for(Plane([0, 0, 1], 0.5), "plane", (0, 0, 1))
+    target = np.array([0.08])
+    kw = dict(extent_m=1.0, max_runs=30, tol_m=1e-5, max_step_m=0.1)
+    evaluate = _short_steps(chart, target, 0.1)
+    plain, why = solve_joint(evaluate, chart, None, **kw)
+    assert why.startswith("max_rounds") and len(plain) == 30
+    assert abs(plain[-1].x[0] - 0.08) == pytest.approx(0.08 * 0.9**29)
+    fast, why = solve_joint(evaluate, chart, None, secant_max=20.0, **kw)
+    assert why.startswith("converged") and len(fast) == 3  # start, a plain step, the secant
+    assert fast[-1].x[0] == pytest.approx(0.08, abs=1e-9)
+    # at most secant_max times the Newton step: 4x from 7.2 mm left is 2.9 mm, not 7.2
+    capped, _ = solve_joint(evaluate, chart, None, secant_max=4.0, **kw)
+    assert capped[2].x[0] - capped[1].x[0] == pytest.approx(4 * 0.1 * (0.08 - 0.008))
+
+
+def test_the_secant_only_lengthens_along_an_agreed_direction():
+    """The step is lengthened only along the last move, only when the new Newton step
+    points on along it and shrank: an overshoot or a turn gets the plain step."""
+    chart = chart_for(Sphere([0, 0, 0], 0.5), "sphere")
+    ev = lambda x, d: SimpleNamespace(  # noqa: E731
+        x=np.asarray(x, float), terms=SimpleNamespace(newton=np.asarray(d, float))
+    )
+    prev = ev([0, 0, 0, 0], [0.01, 0, 0, 0])
+    # moved 10 mm along x, Newton step 9 mm on along x and 1 mm along y: β = 0.1, 4x capped
+    step = secant_step(chart, prev, ev([0.01, 0, 0, 0], [0.009, 0.001, 0, 0]), 1.0, 4.0)
+    np.testing.assert_allclose(step, [0.036, 0.001, 0, 0])
+    for d in ([-0.004, 0, 0, 0], [0.001, 0.01, 0, 0], [0.012, 0, 0, 0]):  # back, turned, grew
+        cur = ev([0.01, 0, 0, 0], d)
+        np.testing.assert_array_equal(secant_step(chart, prev, cur, 1.0, 4.0), d)
 
 
 def test_image_information_stacks_the_views_rows(arm, arm_camera):
