@@ -11,7 +11,8 @@ the returned one is chosen (``EstimateOptions.method`` and ``criterion``):
     image residual of the eq. (4) rows plus the constraint as soft rows on the shared
     parameters. Each run gives the exact gradient of that objective in the surface
     parameters and, with the pose blocks eliminated (Schur complement), its Gauss–Newton
-    curvature. Each run takes the Gauss–Newton step (at most ``max_step_m``), until the
+    curvature. Each run takes the Gauss–Newton step (at most ``max_step_m``; lengthened
+    along a direction two runs agree on by their secant, ``secant_max``), until the
     step is below ``tol_m`` (``line_search=True``: the step length along each Newton
     direction is chosen by the photometric residual instead, the earlier default).
     Measured on the door's dev seeds 0–9 (640x480, one camera): plain steps take the

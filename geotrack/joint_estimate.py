@@ -45,7 +45,10 @@ one camera), the photometric residual is the worse guide: the line search stoppe
 hinge axis 1.1–65 mm off (median 24 mm), often with a Newton step of 4–9 mm still asked for,
 while plain steps from the same start reach 1–10 mm (median 3.1 mm); on seed 9 a circle
 22 mm off scored 8 % lower than one 4 mm off. ``line_search=True`` keeps the earlier
-iteration.
+iteration. From the second step on, the step's part along the last move is lengthened
+by the secant of the last two Newton steps (:func:`secant_step`, at most ``secant_max``
+times): the tracked poses are not the inner minimum the Schur complement assumes, so on
+door-full every step fell short (docs/section3.md, "The secant").
 
 **Stopping and choice.** The iteration stops when the Newton step falls below ``tol``
 (metres, angles times the trajectory's extent) or after ``max_rounds`` runs (with the line
