@@ -1007,7 +1007,11 @@ def _joint(ctx: _Context, surface, run, round_of):
     ]
     status = EstimateStatus.MAX_ROUNDS if why.startswith("max_rounds") else EstimateStatus.CONVERGED
     if status is EstimateStatus.MAX_ROUNDS:  # the scans count: say the option's budget
-        why = f"max_rounds={opt.max_rounds} runs{why.split(' runs', 1)[1]}; raise max_rounds"
+        last = next(ev for ev in reversed(evals) if ev.accepted)  # solve_joint's current
+        why = (
+            f"max_rounds={opt.max_rounds} runs, Newton step {last.step * 1e3:.3g} mm; "
+            "raise max_rounds"
+        )
 
     def terms_of(r):
         return (chart, terms[id(r.track)]) if id(r.track) in terms else None

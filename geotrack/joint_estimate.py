@@ -497,8 +497,10 @@ def secant_step(
     d_prev = previous.terms.newton * scale
     d_cur = current.terms.newton * scale
     n = float(np.linalg.norm(dx))
-    along = float(d_cur @ dx) / max(n, 1e-300)
-    if n == 0.0 or along <= min_cos * float(np.linalg.norm(d_cur)):
+    if n == 0.0:
+        return current.terms.newton
+    along = float(d_cur @ dx) / n
+    if along <= min_cos * float(np.linalg.norm(d_cur)):
         return current.terms.newton
     beta = float((d_prev - d_cur) @ dx) / n**2
     factor = 1.0 if beta <= 0 else float(np.clip(1.0 / beta, 1.0, most))

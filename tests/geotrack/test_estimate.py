@@ -447,6 +447,20 @@ def test_joint_estimation_end_to_end_door_circle(arm):
     assert err < 0.0006
 
 
+@pytest.mark.slow
+def test_the_budget_message_counts_the_scan_runs(arm):
+    """max_rounds counts the scan's runs too, and the message says the option's value (it
+    said the steps' share of it: "max_rounds=1 runs" for max_rounds=2)."""
+    camera = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], 160, 120)
+    qpos = _palm_on_circle(8)
+    opts = EstimateOptions(scan=(0.85,), turn_deg=(), max_rounds=2, uncertainty=False)
+    est = estimate_surface(render_clip(arm, camera, qpos), camera, arm, qpos[0], site="palm",
+                           family="circle", direction=(0, 0, 1), options=opts)  # fmt: skip
+    assert est.status is EstimateStatus.MAX_ROUNDS and len(est.rounds) == 2
+    assert est.message.startswith("max_rounds=2 runs, Newton step ")
+    assert est.message.endswith("mm; raise max_rounds")
+
+
 def _two_views(arm, n_frames):
     """The palm circle of :func:`_palm_on_circle` from the front (``arm_camera``) and from
     the side, 160x120: ((front, side) clips, (cameras), qpos)."""
