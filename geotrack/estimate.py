@@ -30,7 +30,8 @@ the returned one is chosen (``EstimateOptions.method`` and ``criterion``):
 
 Criteria (which run's surface is returned)
     ``"newton"`` (default): the run with the smallest Newton step of the joint problem, the
-    one nearest its stationary point (the alternation has no Newton steps and falls back to
+    one nearest its stationary point, or, when the runs end at ``max_rounds`` still moving,
+    the last accepted run (the alternation has no Newton steps and falls back to
     ``"photometric"``). Dev seeds as above, among the same plain-step runs: the median
     hinge error is the same (3.1 mm either way), the worst is not (9.8 mm against 21.7;
     axis ≤ 10 mm on 10 of 10 seeds against 8).
@@ -740,7 +741,7 @@ def _estimate(
         terms_of = None
     if status is not EstimateStatus.CONVERGED:
         _log.warning("estimate_surface: %s", message)
-    best = _choose(rounds, opt)
+    best = _choose(rounds, opt, status)
     names, cov = (), None
     if opt.uncertainty and isinstance(model, BodyModel):
         names, cov = _uncertainty(context, best, None if terms_of is None else terms_of(best))
@@ -751,16 +752,24 @@ def _estimate(
     return dataclasses.replace(est, track=est.review(est.track))
 
 
-def _choose(rounds, opt: EstimateOptions) -> EstimateRound:
+def _choose(rounds, opt: EstimateOptions, status=None) -> EstimateRound:
     """The round ``opt.criterion`` picks. "newton": the smallest Newton step of the joint
-    problem (the run nearest its stationary point). "photometric": the lowest photometric
-    residual; residuals within ``opt.photometric_tie`` (relative) of it are equal, and among
-    those the round with the smallest Newton step wins (the joint method; the smallest
-    distance for the alternation, which has none). Without Newton steps (the alternation)
-    "newton" falls back to "photometric", and runs without diagnostics to the distance."""
+    problem (the run nearest its stationary point); if the iteration ended at the budget
+    still moving (``status`` MAX_ROUNDS), its last accepted run instead, the one furthest
+    along (door-full dev seeds 0-9: the smallest step lay earlier on the path on four of
+    the six runs that ended at the budget, the hand up to 22 and 30 mm off where the last
+    run had it within 9 mm; docs/section3.md, "The choice at the budget"). "photometric":
+    the lowest photometric residual; residuals within ``opt.photometric_tie`` (relative)
+    of it are equal, and among those the round with the smallest Newton step wins (the
+    joint method; the smallest distance for the alternation, which has none). Without
+    Newton steps (the alternation) "newton" falls back to "photometric", and runs without
+    diagnostics to the distance."""
     used = _criterion_used(rounds, opt)
     if used == "newton":
         stepped = [r for r in rounds if np.isfinite(r.newton_step_m)]
+        moving = [r for r in stepped if r.accepted]
+        if status is EstimateStatus.MAX_ROUNDS and moving:
+            return moving[-1]
         return min(stepped, key=lambda r: (r.newton_step_m, r.index))
     if used == "distance":
         return min(rounds, key=lambda r: r.mean_distance_m)

@@ -607,6 +607,24 @@ def test_the_newton_criterion_takes_the_most_stationary_run():
     assert _choose(nan, EstimateOptions()).index == 1
 
 
+def test_the_newton_criterion_takes_the_last_run_at_the_budget():
+    """Runs that end at max_rounds still moving: the smallest step lies back on the path,
+    the last accepted run is the furthest along."""
+    rounds = [
+        _round(1, 1.000, np.nan, 1e-4),  # the start (a scan run, no step)
+        _round(2, 1.010, 1e-3, 2e-4),  # the smallest Newton step, early on the path
+        _round(3, 1.005, 2e-3, 1e-4),
+        _round(4, 1.001, 3e-3, 1e-4),  # the last accepted run
+        dataclasses.replace(_round(5, 1.002, 9e-4, 1e-4), accepted=False),  # a trial
+    ]
+    assert _choose(rounds, EstimateOptions(), EstimateStatus.MAX_ROUNDS).index == 4
+    assert _choose(rounds, EstimateOptions(), EstimateStatus.CONVERGED).index == 5
+    assert _choose(rounds, EstimateOptions()).index == 5
+    # the other criteria do not look at the status
+    photometric = EstimateOptions(criterion="photometric", photometric_tie=0.0)
+    assert _choose(rounds, photometric, EstimateStatus.MAX_ROUNDS).index == 1
+
+
 def _pulled(pulls, status=None):
     """A TrackResult whose frames have the image pulls ``pulls`` (pixels); all OK, or
     ``status`` for the last frame."""
