@@ -459,6 +459,8 @@ def test_the_budget_message_counts_the_scan_runs(arm):
     assert est.status is EstimateStatus.MAX_ROUNDS and len(est.rounds) == 2
     assert est.message.startswith("max_rounds=2 runs, Newton step ")
     assert est.message.endswith("mm; raise max_rounds")
+    # at the budget the returned run is the last accepted one (the iteration's current)
+    assert est.best_round == max(r.index for r in est.rounds if r.accepted)
 
 
 def _two_views(arm, n_frames):
