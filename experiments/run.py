@@ -44,6 +44,7 @@ from importlib import metadata
 from pathlib import Path
 
 import pandas as pd
+from threadpoolctl import threadpool_info
 
 import geotrack
 from experiments import report
@@ -193,6 +194,11 @@ def _machine() -> dict:
         **_cpu(),
         "node": platform.node(),
         "mujoco_gl": os.environ.get("MUJOCO_GL"),
+        # the BLAS kernels in use (geotrack/_blas.py: results/ was made with Haswell's)
+        "blas": sorted(
+            {f"{i.get('internal_api')} {i.get('architecture')}" for i in threadpool_info()}
+        ),
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
     }
 
 

@@ -7,8 +7,9 @@ by weighted least squares (eq. 9), and the iterative estimation of constraint su
 (section 3).
 """
 
-from geotrack import _gl
+from geotrack import _blas, _gl
 
+_blas.pin_kernels()  # before anything imports numpy (OpenBLAS reads it once, at load)
 _gl.select_backend()  # before anything imports mujoco
 
 from geotrack.body_model import BodyModel  # noqa: E402

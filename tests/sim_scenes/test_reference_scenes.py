@@ -12,6 +12,7 @@ there instead of every number in ``results/`` moving without a word.
 import importlib
 import json
 import logging
+import os
 from pathlib import Path
 
 import mujoco
@@ -19,12 +20,14 @@ import numpy as np
 import pytest
 
 import geotrack  # noqa: F401  (OpenGL backend before mujoco)
+from geotrack import _blas
 from sim_scenes import _scene
 
 ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = json.loads(Path(__file__).with_name("reference_scenes.json").read_text())
 # The same code, versions and CPU give the same trajectory to the last bit; other CPUs may
-# round differently inside the IK's least squares. 1 um / 1 urad is far below what a
+# round differently inside the IK's least squares (OpenBLAS's AVX-512 kernels moved the door
+# by up to 8 mrad: geotrack/_blas.py pins the AVX2 ones). 1 um / 1 urad is far below what a
 # MuJoCo change did (see the file's note) and far above rounding.
 ATOL = 1e-6
 
@@ -45,7 +48,10 @@ def test_a_seed_gives_the_reference_scene(case):
     why = (
         f"{case['scene']} seed {case['seed']} is not the reference scene with MuJoCo "
         f"{mujoco.__version__} (reference {REFERENCE['mujoco']}); install the pinned versions: "
-        "pip install -c constraints.txt -e ."
+        "pip install -c constraints.txt -e . (and, on an AVX-512 CPU, the reference BLAS "
+        f"kernels: OPENBLAS_CORETYPE={_blas.REFERENCE_CORETYPE}, which import geotrack sets "
+        "before numpy loads; in effect here: "
+        f"{os.environ.get('OPENBLAS_CORETYPE')})"
     )
     assert motion.params.get("attempt") == case["attempt"], why
     qpos = motion.qpos[case["frames"]]
