@@ -5,7 +5,8 @@ time, and its AVX-512 kernels ("SkylakeX") round differently from the AVX2 ones
 ("Haswell"). The scenes' inverse kinematics amplify that rounding: on an AVX-512 machine a
 door seed's trajectory moved by up to 8 mrad, and section 3's estimates on the whole-body
 door by tens of millimetres (docs/facts.md, "The BLAS kernels"). With the Haswell kernels
-the same machine reproduces ``results/`` to the last bit.
+the same machine reproduced ``results/door/``'s trajectories to the last bit and the
+benchmark's ``constrained`` rows to 4-6 significant digits.
 
 OpenBLAS reads ``OPENBLAS_CORETYPE`` once, when it is loaded, so this must run before numpy
 is first imported: ``import geotrack`` does it first thing. It sets ``Haswell`` only on
