@@ -27,12 +27,16 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
+from geotrack import _blas
 
-import geotrack
-from geotrack import formats
-from geotrack.io import pose_trajectory, read_json, write_json, write_text
-from geotrack.video import open_frames, write_video
+_blas.pin_kernels()  # before numpy loads OpenBLAS (the door scene rendered here depends on it)
+
+import numpy as np  # noqa: E402
+
+import geotrack  # noqa: E402
+from geotrack import formats  # noqa: E402
+from geotrack.io import pose_trajectory, read_json, write_json, write_text  # noqa: E402
+from geotrack.video import open_frames, write_video  # noqa: E402
 
 
 def write(

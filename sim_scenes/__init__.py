@@ -19,14 +19,18 @@ import dataclasses
 import importlib
 import logging
 
-import numpy as np
+from geotrack import _blas
 
-import geotrack  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
-from geotrack.camera import Camera
-from geotrack.errors import GeoTrackError
-from sim_scenes import _cache, _render, _scene
-from sim_scenes._scene import MAX_CAMERAS, Motion, render_motion_impl
-from sim_scenes.sequence import Sequence
+_blas.pin_kernels()  # before numpy loads OpenBLAS: the scenes' IK depends on its kernels
+
+import numpy as np  # noqa: E402
+
+import geotrack  # noqa: E402, F401  (chooses the OpenGL backend before mujoco is imported)
+from geotrack.camera import Camera  # noqa: E402
+from geotrack.errors import GeoTrackError  # noqa: E402
+from sim_scenes import _cache, _render, _scene  # noqa: E402
+from sim_scenes._scene import MAX_CAMERAS, Motion, render_motion_impl  # noqa: E402
+from sim_scenes.sequence import Sequence  # noqa: E402
 
 __all__ = ["names", "render", "render_motion", "scene_module", "Sequence", "Motion"]
 

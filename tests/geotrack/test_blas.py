@@ -30,8 +30,11 @@ def _run(first: str, **env) -> tuple[str, str]:
 
 
 @pytest.mark.skipif(not _APPLIES, reason="the pin applies to Linux x86-64 CPUs with AVX2")
-def test_importing_geotrack_first_loads_the_reference_kernels():
-    value, kernels = _run("geotrack")
+@pytest.mark.parametrize("first", ["geotrack", "sim_scenes"])
+def test_importing_geotrack_first_loads_the_reference_kernels(first):
+    """sim_scenes too (its IK depends on the kernels; it imported numpy first until
+    2026-12-21, and an AVX-512 machine then rendered other scenes)."""
+    value, kernels = _run(first)
     assert value == _blas.REFERENCE_CORETYPE
     assert kernels == str([_blas.REFERENCE_CORETYPE])
 
