@@ -144,9 +144,13 @@ class EstimateOptions:
     tracker : TrackerOptions or None
         Tracker options for every run (None: ``TrackerOptions()``).
     max_rounds : int
-        Largest number of constrained tracking runs (joint: the scans' included; 28 = the
-        start, 4 radii, 4 turns and 19 steps, as many steps as the 24 the door's dev seeds
-        were first measured with before the turn scan — plain steps need 3–19 there).
+        Largest number of constrained tracking runs (joint: the scans' included; 40 = the
+        start, 4 radii, 4 turns and 31 steps). Door-full's runs, still moving 2–3 mm per
+        step, often reach it: on its dev seeds 0–9 six of ten stopped at the earlier 28;
+        at 40 three of those converge, and the hand's worst error in the returned run (at
+        the estimation weight) falls from 8.8 to 5.6 mm, its mean over the seeds from 1.57
+        to 1.10 mm (docs/section3.md, "The budget").
+        Converged runs are the same either way.
     line_search : bool
         joint: choose each step's length by the photometric residual (the earlier default)
         instead of taking the Gauss–Newton step (module docstring).
@@ -209,7 +213,7 @@ class EstimateOptions:
     criterion: str = "newton"
     weight: float = 0.3
     tracker: object = None
-    max_rounds: int = 28
+    max_rounds: int = 40
     line_search: bool = False
     rtol: float = 0.01
     tol_m: float = 2e-4
