@@ -459,6 +459,12 @@ class FrameDiagnostics:
         origins (a bound for coherent residuals, see ``Tracker._sensitivity``), metres,
         mean over the bodies that move
     site_sensitivity_m : float, the same for the constrained sites (largest), metres
+    deviation_m : float, the standard deviation of the body origins' positions (mean over
+        the bodies that move) if the residuals were independent with the robust scale σ:
+        ``σ ‖J M⁻¹ Aᵀ ρ‖₂`` per axis, the norm over the axes, metres. It shrinks like
+        1/√(points), where the bound ``sensitivity_m`` does not; evidence only, no issue
+        reads it
+    site_deviation_m : float, the same for the constrained sites (largest), metres
     contacts : tuple of str, sites held as contacts in this frame (automatic contacts,
         ``Tracker(contacts=...)``; empty without)
     unseen : tuple of str, joints with a coordinate of which the last solve's rows (image
@@ -486,6 +492,8 @@ class FrameDiagnostics:
     rekeyed: tuple = ()
     sensitivity_m: float = float("nan")
     site_sensitivity_m: float = float("nan")
+    deviation_m: float = float("nan")
+    site_deviation_m: float = float("nan")
     contacts: tuple = ()
     unseen: tuple = ()
 
@@ -1162,6 +1170,8 @@ class Tracker:
             active_limits=fit["active_limits"],
             sensitivity_m=fit["sensitivity"],
             site_sensitivity_m=fit["site_sensitivity"],
+            deviation_m=fit["deviation"],
+            site_deviation_m=fit["site_deviation"],
             contacts=self.contacts.in_contact if self.contacts is not None else (),
             unseen=self._unseen(fit.get("seen")),
         )
@@ -1542,6 +1552,8 @@ class Tracker:
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
             site_sensitivity=float("nan"),
+            deviation=float("nan"),
+            site_deviation=float("nan"),
         )
 
     def _evidence(self, stacks, tpls: list, q, M_pix, mu, A_last) -> dict:
@@ -1604,27 +1616,47 @@ class Tracker:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
             nan = float("nan")
-            return dict(sensitivity=nan, site_sensitivity=nan, seen=np.zeros(len(M)))
+            return dict(
+                sensitivity=nan,
+                site_sensitivity=nan,
+                deviation=nan,
+                site_deviation=nan,
+                seen=np.zeros(len(M)),
+            )
         blocks = [(s, A_v * rho_v[:, None]) for s, A_v, rho_v in zip(sigma_r, A, rho, strict=True)]
         with_points = [(s, Aw) for s, Aw in blocks if not math.isnan(s)]
         blocks = with_points or blocks
 
-        def bound(J):  # (k, 3, n) -> (k,)
+        def bound(J):  # (k, 3, n) -> (k,) bound, (k,) standard deviation
             X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)  # (n, 3k)
-            per_axis = sum(s * np.abs(Aw @ X).sum(axis=0) for s, Aw in blocks)
-            return np.linalg.norm(per_axis.reshape(len(J), 3), axis=1)
+            W = [(s, Aw @ X) for s, Aw in blocks]
+            per_axis = sum(s * np.abs(w).sum(axis=0) for s, w in W)
+            var_axis = sum(s * s * (w * w).sum(axis=0) for s, w in W)
+            return (
+                np.linalg.norm(per_axis.reshape(len(J), 3), axis=1),
+                np.sqrt(var_axis.reshape(len(J), 3).sum(axis=1)),
+            )
 
+        nan = float("nan")
         moving = np.flatnonzero(self.body.moving_bodies)
-        body = float(np.mean(bound(jacp[moving]))) if len(moving) else float("nan")
-        site = float("nan")
+        body = body_sd = nan
+        if len(moving):
+            body, body_sd = (float(np.mean(v)) for v in bound(jacp[moving]))
+        site = site_sd = nan
         if self._now:
             _, jac = self.body.site_jacobians(q, [c.site for c in self._now])
-            site = float(np.max(bound(jac)))
+            site, site_sd = (float(np.max(v)) for v in bound(jac))
         # per coordinate, the share of it the rows (not the damping) determined:
         # 1 − μ (M⁻¹)_ii, 0 where no row sees it (FrameDiagnostics.unseen; unseen_velocity)
         inv_diag = np.diag(scipy.linalg.cho_solve(factor, np.eye(len(M))))
         share = np.clip(1.0 - mu * inv_diag, 0.0, 1.0)
-        return dict(sensitivity=body, site_sensitivity=site, seen=share)
+        return dict(
+            sensitivity=body,
+            site_sensitivity=site,
+            deviation=body_sd,
+            site_deviation=site_sd,
+            seen=share,
+        )
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> tuple[float, float, tuple]:
         """Pixels a constrained site would move if the image alone took one more
