@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import geotrack
-from tests.geotrack.conftest import ARM_Q0, ARM_XML, FREE_XML, look_at, render_clip
+from tests.geotrack.conftest import ARM_Q0, ARM_XML, FREE_XML, arm_motion, look_at, render_clip
 
 O = geotrack.TrackerOptions
 
@@ -378,6 +378,34 @@ def test_a_joint_on_its_limit_does_not_pull_a_fixed_point_off():
     # each update. Bounds: 0.1 mm (the target) and a factor 5 between the two.
     assert err[True].max() < 0.1
     assert err[False].max() > 5 * err[True].max()
+
+
+def test_the_deviation_shrinks_with_the_points_and_the_bound_does_less(arm):
+    # The standard deviation (independent residuals) is an L2 sum over the points, the bound
+    # of weakly_determined an L1 sum: deviation <= bound on every frame, and their ratio
+    # grows like the square root of the points. Measured on 8 frames of the arm (medians
+    # over frames 1-7, 2026-12-21): 160x120 849 points, bound 0.70 mm, deviation 0.035 mm;
+    # 320x240 1334 points, 0.29 and 0.012 mm; deviation * sqrt(points) / bound 0.69 and
+    # 0.65. Bounds: that product within 25 % across resolutions, the ratio growing.
+    qpos = arm_motion(8)
+    ratio, product = [], []
+    for w, h in [(160, 120), (320, 240)]:
+        camera = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], w, h)
+        d = geotrack.track(render_clip(arm, camera, qpos), camera, arm, qpos[0]).diagnostics[1:]
+        assert all(0 < x.deviation_m <= x.sensitivity_m for x in d)
+        assert all(np.isnan(x.site_deviation_m) for x in d)  # no constraints: no sites
+        bound = np.median([x.sensitivity_m for x in d])
+        dev = np.median([x.deviation_m for x in d])
+        ratio.append(bound / dev)
+        product.append(dev * np.sqrt(np.median([x.n_points for x in d])) / bound)
+    assert ratio[1] > 1.05 * ratio[0]
+    assert 0.75 < product[1] / product[0] < 1.25
+
+
+def test_a_constrained_sites_deviation_is_below_its_bound(arm, arm_camera, circle_clip):
+    frames, truth, cons = circle_clip
+    d = geotrack.track(frames[:6], arm_camera, arm, truth[0], constraints=cons).diagnostics[1:]
+    assert all(0 < x.site_deviation_m <= x.site_sensitivity_m for x in d)
 
 
 def test_a_frame_without_evidence_is_not_ok():
