@@ -345,7 +345,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scenes",
         default=None,
-        help="benchmark: comma-separated scenes (default all: " + ", ".join(scene_names()) + ")",
+        help="benchmark, and ablate KIND all: comma-separated scenes (default all: "
+        + ", ".join(scene_names())
+        + ")",
     )
     p.add_argument(
         "--cells",
@@ -445,6 +447,8 @@ def _targets(args) -> tuple[str | None, list[str]]:
     scene = words[0]
     if scene != "all" and scene not in names:
         raise UsageError(f"unknown scene {scene!r}; valid: {', '.join(names)}, all")
+    if scene == "all" and kind is not None and args.scenes:  # ablate KIND all --scenes a,b
+        return kind, _names(args.scenes, names, "--scenes", "scene")
     return kind, names if scene == "all" else [scene]
 
 
@@ -487,8 +491,11 @@ def _check(args) -> list[str] | None:
             )
     elif args.cells is not None:
         raise UsageError("--cells is for 'ablate robustness' only")
-    if args.scenes is not None and args.target[0] != "benchmark":
-        raise UsageError("--scenes is for 'benchmark' only; give the scene as SCENE")
+    ablate_all = args.target[0] == "ablate" and args.target[2:] == ["all"]
+    if args.scenes is not None and args.target[0] != "benchmark" and not ablate_all:
+        raise UsageError(
+            "--scenes is for 'benchmark' and 'ablate KIND all' only; give the scene as SCENE"
+        )
     if args.methods is None:
         return _multiview(args, None)
     return _multiview(args, _names(args.methods, list(METHODS), "--methods", "method"))

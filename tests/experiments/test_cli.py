@@ -37,7 +37,9 @@ ROOT = Path(__file__).resolve().parents[2]
         (["benchmark", "--scenes", "ski,moon"], "unknown scene(s) ['moon'] in --scenes"),
         (["benchmark", "--seeds", "109-100"], "LOW <= HIGH"),
         (["benchmark", "--seeds", "a,b"], "expected seeds like 100-109 or 100,101"),
-        (["ski", "--scenes", "ski"], "--scenes is for 'benchmark' only"),
+        (["ski", "--scenes", "ski"], "--scenes is for 'benchmark' and 'ablate KIND all' only"),
+        (["ablate", "weights", "ski", "--scenes", "ski"], "--scenes is for 'benchmark' and"),
+        (["ablate", "robustness", "all", "--scenes", "ski,moon"], "unknown scene(s) ['moon']"),
         (["benchmark", "--workers", "2", "--scheduler", "tcp://h:1"], "not both"),
         (["benchmark", "--scheduler", "localhost"], "--scheduler needs an address like tcp://"),
         (["ski", "--cells", "640x480_*"], "--cells is for 'ablate robustness' only"),
@@ -118,6 +120,14 @@ def test_benchmark_defaults_to_every_scene_and_takes_a_scene_list():
     args = run.parser().parse_args(["benchmark", "--scenes", "ski", "--scheduler", "tcp://a:1"])
     assert run._targets(args) == ("benchmark", ["ski"])
     assert run._check(args) is None
+
+
+def test_an_ablation_over_all_scenes_takes_a_scene_list():
+    args = run.parser().parse_args(["ablate", "robustness", "all", "--scenes", "door,ski"])
+    assert run._targets(args) == ("robustness", ["door", "ski"])
+    assert run._check(args) is None
+    args = run.parser().parse_args(["ablate", "robustness", "all"])
+    assert run._targets(args) == ("robustness", ["door", "door-full", "lift", "ski", "walk"])
 
 
 def test_default_output_is_under_the_current_directory(tmp_path, monkeypatch):
