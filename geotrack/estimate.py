@@ -388,37 +388,53 @@ class SurfaceEstimate:
 
     def review(self, track):
         """``track`` (a TrackResult made with this estimate's surface as a constraint) with
-        every frame DEGRADED (issue ``surface_disputed``) if the image disputes the surface:
-        if its :func:`image_pull` at ``sites`` exceeds ``dispute_px`` (the image would pull a
-        site on the surface off its constraints by more in more than ``DISPUTE_SHARE`` of
-        the frames). Other constrained sites (e.g. feet held as fixed points) do not count:
-        their pull says nothing about this surface.
+        every frame DEGRADED when the surface is not to be trusted, for either of two
+        reasons (both can apply; one warning each):
 
-        The surface is one for the whole clip, so a dispute anywhere makes every frame's
+        - ``surface_unsettled``: the estimation stopped at its budget still moving
+          (``status`` MAX_ROUNDS). Nothing says the surface it returned is near the one
+          the iteration was heading for: on the whole-body door's dev seeds 10-19 the three
+          runs that ended so had the hand 0.61, 0.25 and 15.1 mm off (mean of the final
+          track), the last with the circle 81 mm off and nothing else in its frames wrong.
+        - ``surface_disputed``: the image disputes the surface: its :func:`image_pull` at
+          ``sites`` exceeds ``dispute_px`` (the image would pull a site on the surface off
+          its constraints by more in more than ``DISPUTE_SHARE`` of the frames). Other
+          constrained sites (e.g. feet held as fixed points) do not count: their pull says
+          nothing about this surface.
+
+        The surface is one for the whole clip, so a doubt anywhere makes every frame's
         pose suspect. With a wrong surface held at a large weight the tracked site is
         pulled onto it and nothing else in a frame looks wrong: the image pull is what
         still shows it. A large pull can also come from a track that is wrong for other
         reasons; the frame is DEGRADED either way. A surface the first pose fixes
         entirely (every parameter's standard deviation zero, e.g. the ski's plane through
         four known sites) was not estimated and is not disputed. ``track`` is returned
-        unchanged when there is no dispute; ``SurfaceEstimate.track`` is already reviewed.
+        unchanged when neither applies; ``SurfaceEstimate.track`` is already reviewed.
         """
         from geotrack.tracker import frame_status, track_result
 
-        if self.covariance is not None and np.all(np.sqrt(np.diag(self.covariance)) < 1e-9):
-            return track  # nothing was estimated: the first pose fixes the surface
-        pull = image_pull(track, self.sites or None)
-        if not pull > self.dispute_px:  # NaN: nothing measured, nothing disputed
+        added = []
+        if self.status is EstimateStatus.MAX_ROUNDS:
+            _log.warning(
+                "estimate_surface: the estimation stopped at its budget still moving (%s); "
+                "every frame is DEGRADED (surface_unsettled)", self.message,
+            )  # fmt: skip
+            added.append("surface_unsettled")
+        fixed = self.covariance is not None and np.all(np.sqrt(np.diag(self.covariance)) < 1e-9)
+        pull = float("nan") if fixed else image_pull(track, self.sites or None)
+        if pull > self.dispute_px:  # NaN: nothing measured, nothing disputed
+            _log.warning(
+                "estimate_surface: the image disputes the estimated surface: in the worst "
+                "%.0f %% of the frames it would pull a site on it off it by %.3g px or more "
+                "(dispute_px %.3g); every frame is DEGRADED (surface_disputed)",
+                100 * DISPUTE_SHARE, pull, self.dispute_px,
+            )  # fmt: skip
+            added.append("surface_disputed")
+        if not added or not track.diagnostics:
             return track
-        _log.warning(
-            "estimate_surface: the image disputes the estimated surface: in the worst %.0f %% "
-            "of the frames it would pull a site on it off it by %.3g px or more "
-            "(dispute_px %.3g); every frame is DEGRADED (surface_disputed)",
-            100 * DISPUTE_SHARE, pull, self.dispute_px,
-        )  # fmt: skip
         diags = []
         for d in track.diagnostics:
-            issues = tuple(dict.fromkeys(d.issues + ("surface_disputed",)))
+            issues = tuple(dict.fromkeys(d.issues + tuple(added)))
             diags.append(dataclasses.replace(d, issues=issues, status=frame_status(issues)))
         return track_result(track.qpos, diags)
 

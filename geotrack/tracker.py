@@ -394,6 +394,11 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "too few reference points are in view to check the pose against the image",
     ),
+    "surface_unsettled": (
+        FrameStatus.DEGRADED,
+        "the surface estimation stopped at its budget still moving: the estimated surface "
+        "has not settled",
+    ),
     "surface_disputed": (
         FrameStatus.DEGRADED,
         "the image pulls the sites off their estimated surface in many frames: the "
@@ -403,7 +408,8 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
 
 #: The issues :func:`frame_issues` derives from a frame's evidence; the others in
 #: :data:`ISSUES` are events of the solve, recorded as they happen (and
-#: ``surface_disputed``, which :meth:`geotrack.SurfaceEstimate.review` adds to a whole track).
+#: ``surface_unsettled`` and ``surface_disputed``, which :meth:`geotrack.SurfaceEstimate.review`
+#: adds to a whole track).
 RULE_ISSUES = frozenset(
     {
         "few_points",

@@ -20,7 +20,7 @@ import pytest
 from scipy.optimize import least_squares
 
 import geotrack
-from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere
+from geotrack import Curve, Cylinder, GeoTrackError, Plane, Sphere, TrackStatus
 from geotrack.estimate import (
     DISPUTE_SHARE,
     EstimateOptions,
@@ -461,6 +461,9 @@ def test_the_budget_message_counts_the_scan_runs(arm):
     assert est.message.endswith("mm; raise max_rounds")
     # at the budget the returned run is the last accepted one (the iteration's current)
     assert est.best_round == max(r.index for r in est.rounds if r.accepted)
+    # and its track says the surface has not settled
+    assert est.track.status is TrackStatus.DEGRADED
+    assert all("surface_unsettled" in d.issues for d in est.track.diagnostics)
 
 
 def _two_views(arm, n_frames):
@@ -659,6 +662,30 @@ def test_review_degrades_every_frame_when_the_image_disputes_the_surface(caplog)
     # a LOST frame stays LOST, with the dispute added to its issues
     lost = est.review(_pulled(pulls, status=FrameStatus.LOST)).diagnostics[-1]
     assert lost.status is FrameStatus.LOST and lost.issues == ("photometric", "surface_disputed")
+
+
+def test_review_degrades_every_frame_when_the_estimation_stopped_at_its_budget(caplog):
+    from geotrack.tracker import ISSUES, FrameStatus, TrackStatus
+
+    assert ISSUES["surface_unsettled"][0] is FrameStatus.DEGRADED
+    est = SurfaceEstimate(None, None, (), EstimateStatus.MAX_ROUNDS, 0, "initial", None,
+                          "max_rounds=40 runs, Newton step 1.6 mm; raise max_rounds",
+                          dispute_px=0.2)  # fmt: skip
+    with caplog.at_level(logging.WARNING, logger="geotrack.estimate"):
+        reviewed = est.review(_pulled([np.nan] + [0.05] * 19))  # the image agrees
+    assert reviewed.status is TrackStatus.DEGRADED
+    assert all(d.issues == ("surface_unsettled",) for d in reviewed.diagnostics)
+    assert "still moving (max_rounds=40 runs" in caplog.text and "surface_unsettled" in caplog.text
+    # both doubts at once: both issues, the budget's first
+    both = est.review(_pulled([np.nan] + [0.3] * 19)).diagnostics
+    assert all(d.issues == ("surface_unsettled", "surface_disputed") for d in both)
+    # a converged or degenerate estimate is not unsettled
+    for status in (EstimateStatus.CONVERGED, EstimateStatus.DEGENERATE):
+        track = _pulled([np.nan] + [0.05] * 19)
+        assert dataclasses.replace(est, status=status).review(track) is track
+    # a track without diagnostics has nothing to mark
+    bare = SimpleNamespace(qpos=np.zeros((3, 3)), status="ok", diagnostics=())
+    assert est.review(bare) is bare
 
 
 def test_review_leaves_an_undisputed_track_as_it_is():
