@@ -15,6 +15,10 @@ from experiments.cli import progress_bars
 from geotrack.errors import GeoTrackError
 
 ROOT = Path(__file__).resolve().parents[2]
+#: tqdm reads TQDM_DISABLE when it is imported, so a shell that sets it has no bars to test.
+_BARS_ON = pytest.mark.skipif(
+    bool(os.environ.get("TQDM_DISABLE")), reason="TQDM_DISABLE is set: tqdm shows no bars"
+)
 
 
 @pytest.mark.parametrize(
@@ -200,6 +204,7 @@ def test_result_files_honour_the_umask(sequence, oracles, tmp_path, umask, mode)
     assert len(files) > 10 and {p.stat().st_mode & 0o777 for p in files} == {mode}
 
 
+@_BARS_ON
 def test_no_progress_silences_every_bar_the_renderer_s_too(tmp_path, capsys, monkeypatch):
     """A render and a track of 3 tiny frames with and without --no-progress (before: the
     renderer's "render door" bar was shown either way)."""
@@ -213,6 +218,7 @@ def test_no_progress_silences_every_bar_the_renderer_s_too(tmp_path, capsys, mon
     assert capsys.readouterr().err == ""
 
 
+@_BARS_ON
 def test_progress_bars_off_is_undone_and_an_explicit_flag_wins():
     from tqdm import std
     from tqdm.auto import tqdm
