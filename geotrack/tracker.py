@@ -1616,8 +1616,10 @@ class Tracker:
         standard deviation (residuals independent, shrinking with 1/√N) this bounds a
         coherent residual — shading, resampling, a slightly wrong model — the kind that
         biases a direct alignment. Body origins (mean over moving bodies) and constrained
-        sites (largest). ``A``, ``rho``, ``sigma_r``: per view (each view's rows with its
-        own σ; a view without points is left out)."""
+        sites (largest). Beside it, that standard deviation, ``σ ‖(J M⁻¹ Aᵀ ρ)‖₂`` per
+        axis (``deviation``, ``site_deviation``; evidence only). ``A``, ``rho``,
+        ``sigma_r``: per view (each view's rows with its own σ; a view without points is
+        left out)."""
         try:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
