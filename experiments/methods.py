@@ -222,18 +222,19 @@ def _from_track(result, surfaces=()) -> MethodOutput:
     )
 
 
-def _tracker(options: Callable[[], Any], use_constraints: bool):
+def _tracker(options: Callable[[], Any], use_constraints: bool, check: bool = False):
     """geotrack.track with ``options()``; one camera or several (``ctx.frames`` and
-    ``ctx.camera`` are passed on as they are: geotrack.track takes both forms)."""
+    ``ctx.camera`` are passed on as they are: geotrack.track takes both forms). ``check``:
+    the scene's constraints go in as ``checks`` (reported, not enforced)."""
 
     def fn(ctx: MethodContext) -> MethodOutput:
-        cons = ctx.scaled_constraints() if use_constraints else ()
         result = geotrack.track(
             ctx.frames,
             ctx.camera,
             ctx.model,
             ctx.q0,
-            constraints=cons,
+            constraints=ctx.scaled_constraints() if use_constraints else (),
+            checks=tuple(ctx.constraints) if check else (),
             options=ctx.options(options()),
             callback=ctx.callback,
         )
@@ -446,8 +447,10 @@ register(
 register(
     Method(
         "gradient",
-        "robust default tracker, gradient constraint only",
-        _tracker(lambda: geotrack.TrackerOptions(), False),
+        "robust default tracker, gradient constraint only (the scene's constraints are "
+        "checked, not enforced)",
+        _tracker(lambda: geotrack.TrackerOptions(), False, check=True),
+        reads=CONSTRAINTS,
         views=True,
     )
 )

@@ -74,6 +74,11 @@ def parser() -> argparse.ArgumentParser:
         "(starts from --q0 if given)",
     )
     t.add_argument("--constraints", help="constraints JSON (list of {site, type, ...})")
+    t.add_argument(
+        "--checks",
+        help="constraints JSON checked every frame but not enforced (status off_locus when a "
+        "site leaves its locus); e.g. the --constraints file, to check a gradient-only run",
+    )
     t.add_argument("--options", help="TrackerOptions JSON ({preset, field: value})")
     t.add_argument(
         "--tracked-joints",
@@ -204,6 +209,7 @@ def run_track(args) -> tuple[Path, dict]:
         )
     q0, q0_residual = _first_pose(args, model, camera)
     constraints = formats.load_constraints(args.constraints, model) if args.constraints else ()
+    checks = formats.load_constraints(args.checks, model) if args.checks else ()
     options = formats.load_options(args.options) if args.options else TrackerOptions()
     fps = args.fps or source.fps
     if fps is None:
@@ -215,7 +221,9 @@ def run_track(args) -> tuple[Path, dict]:
         raise GeoTrackError(f"--max-frames must be >= 1; got {args.max_frames}")
     out, tmp = _out_dir(args)
     try:
-        summary = _track_into(tmp, args, model, camera, source, q0, constraints, options, fps)
+        summary = _track_into(
+            tmp, args, model, camera, source, q0, constraints, options, fps, checks
+        )
         summary["q0_keypoint_residual_px"] = q0_residual
         write_json(tmp / "summary.json", summary)
         _replace_dir(tmp, out)
@@ -225,7 +233,9 @@ def run_track(args) -> tuple[Path, dict]:
     return out, summary
 
 
-def _track_into(tmp: Path, args, model, camera, source, q0, constraints, options, fps) -> dict:
+def _track_into(
+    tmp: Path, args, model, camera, source, q0, constraints, options, fps, checks=()
+) -> dict:
     undistort = camera.undistorter()
     pinhole = undistort.camera
     sites = list(dict.fromkeys(c.site for c in constraints))
@@ -234,7 +244,9 @@ def _track_into(tmp: Path, args, model, camera, source, q0, constraints, options
         total = args.max_frames if total is None else min(total, args.max_frames)
     qs, diags = [], []
     with contextlib.ExitStack() as stack:
-        tracker = stack.enter_context(Tracker(pinhole, model, q0, constraints, options))
+        tracker = stack.enter_context(
+            Tracker(pinhole, model, q0, constraints, options, checks=checks)
+        )
         overlay = writer = None
         if not args.no_video:
             overlay = stack.enter_context(Overlay(model, pinhole, sites=sites))

@@ -221,6 +221,12 @@ class TrackerOptions:
     conflict_px : float
         DEGRADED (``constraint_conflict``) when the image alone would move a constrained
         site by more than this many pixels away from where the constraints hold it.
+    check_tolerance_m : float
+        DEGRADED (``off_locus``) when a checked site (``Tracker(checks=...)``: a known
+        locus the solve does not enforce) ends farther than this from its locus. The truth
+        lies on the locus, so that distance is a lower bound of the site's error: 5 mm, the
+        error under which the robustness matrix calls a frame good, never flags a good
+        frame there.
     max_sensitivity_m, max_site_sensitivity_m : float
         DEGRADED (``weakly_determined``) when the residual left at the final pose could move
         the body origins (mean) or a constrained site by more than this, metres (see
@@ -265,6 +271,7 @@ class TrackerOptions:
     min_texture: float = 0.1
     constraint_tolerance_m: float = 0.002
     conflict_px: float = 2.0
+    check_tolerance_m: float = 0.005
     max_sensitivity_m: float = 0.005
     max_site_sensitivity_m: float = 0.005
 
@@ -374,6 +381,10 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
         FrameStatus.DEGRADED,
         "the image pulls a constrained site away from where the constraints hold it",
     ),
+    "off_locus": (
+        FrameStatus.DEGRADED,
+        "a checked site (a known locus, not enforced) is off its locus: the pose is wrong",
+    ),
     "weakly_determined": (
         FrameStatus.DEGRADED,
         "the residual left could move the pose by more than the set bound",
@@ -420,6 +431,7 @@ RULE_ISSUES = frozenset(
         "constraint_unsatisfied",
         "limit_vs_constraint",
         "constraint_conflict",
+        "off_locus",
         "weakly_determined",
     }
 )
@@ -441,6 +453,8 @@ class FrameDiagnostics:
     n_points : int, model points used at the finest level
     constraint_distance_m : float, largest distance of a constrained site from its locus at
         the final pose, metres (NaN without constraints)
+    check_distance_m : float, the same for the checked sites (``Tracker(checks=...)``),
+        metres (NaN without checks)
     status : FrameStatus
     seconds : float, wall time of the frame
     issues : tuple of str, keys of :data:`ISSUES` that made the status (empty when OK)
@@ -502,6 +516,7 @@ class FrameDiagnostics:
     site_deviation_m: float = float("nan")
     contacts: tuple = ()
     unseen: tuple = ()
+    check_distance_m: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -575,6 +590,7 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
     ``constraint_unsatisfied``    ``constraint_distance_m > constraint_tolerance_m``
     ``limit_vs_constraint``       that, while a joint limit is active
     ``constraint_conflict``       ``image_pull_px > conflict_px``
+    ``off_locus``                 ``check_distance_m > check_tolerance_m``
     ``weakly_determined``         ``sensitivity_m > max_sensitivity_m`` or
                                   ``site_sensitivity_m > max_site_sensitivity_m``
     ============================  =========================================================
@@ -602,6 +618,8 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
             issues.append("limit_vs_constraint")
     if d.image_pull_px > o.conflict_px:
         issues.append("constraint_conflict")
+    if d.check_distance_m > o.check_tolerance_m:
+        issues.append("off_locus")
     if d.sensitivity_m > o.max_sensitivity_m or d.site_sensitivity_m > o.max_site_sensitivity_m:
         issues.append("weakly_determined")
     return tuple(dict.fromkeys(issues))
@@ -1040,6 +1058,13 @@ class Tracker:
     contacts : ContactOptions, optional
         Contacts found automatically (``geotrack.contacts``): its sites become fixed
         points while the tracking says they rest on the ground.
+    checks : sequence of SiteConstraint, optional
+        Loci the sites are known to lie on that the solve does not enforce (their weights
+        are not read; their ``active`` schedules are): every frame reports the largest
+        distance of an active checked site from its locus
+        (``FrameDiagnostics.check_distance_m``), and a frame past
+        ``TrackerOptions.check_tolerance_m`` is DEGRADED (``off_locus``). With the
+        constraints as checks, a gradient-only track says where it left them.
 
     The first :meth:`step` takes the first frame (its pose is ``q0``); every later call
     tracks the next frame. Memory does not grow with the number of frames. Close the
@@ -1060,6 +1085,7 @@ class Tracker:
         constraints: Sequence[SiteConstraint] = (),
         options: TrackerOptions | None = None,
         contacts: ContactOptions | None = None,
+        checks: Sequence[SiteConstraint] = (),
     ):
         self.cameras = check_cameras(camera)
         self.camera = self.cameras[0]
@@ -1073,6 +1099,7 @@ class Tracker:
         self.q0 = self.body.check_qpos(q0, "q0")
         self.constraints = check_constraints(constraints, self.body)
         self._now = self.constraints  # those active in the current frame
+        self.checks = check_constraints(checks, self.body)
         #: ids of scheduled constraints held back because the solve failed in the frame
         #: they switched on (Tracker._suspend)
         self._suspended: set[int] = set()
@@ -1161,6 +1188,7 @@ class Tracker:
             residual=fit["residual"],
             n_points=fit["n_used"],
             constraint_distance_m=constraint_distance(self.body, q, self._now),
+            check_distance_m=self._check_distance(q),
             status=FrameStatus.OK,
             seconds=0.0,
             issues=tuple(fit["issues"]) + far + held_back,
@@ -1386,6 +1414,10 @@ class Tracker:
         n = float(np.sum(fit["body_n"][chain]))
         return float(np.sqrt(np.sum(fit["body_sq"][chain]) / n)) if n > 0 else float("nan")
 
+    def _check_distance(self, q) -> float:
+        """``FrameDiagnostics.check_distance_m`` of pose ``q`` in the current frame."""
+        return constraint_distance(self.body, q, active_constraints(self.checks, self.index))
+
     def _constraint_key(self) -> tuple:
         """Which constraints hold in this frame: the scheduled ones (by identity) and the
         contacts (by site)."""
@@ -1452,11 +1484,20 @@ class Tracker:
                 "constraint will pull it there: check the site name and the locus",
                 1000 * dist,
             )
+        checked = self._check_distance(q)
+        if checked > self.opt.check_tolerance_m:  # q0 itself is off a known locus
+            issues += ("off_locus",)
+            log.warning(
+                "q0: a checked site is %.0f mm from its locus at the first pose: check the "
+                "site name, the locus and q0",
+                1000 * checked,
+            )
         diag = FrameDiagnostics(
             iterations=0,
             residual=0.0,
             n_points=self._n_first,
             constraint_distance_m=dist,
+            check_distance_m=checked,
             status=frame_status(issues),
             seconds=time.perf_counter() - start,
             issues=issues,
@@ -1764,6 +1805,7 @@ def track(
     options: TrackerOptions | None = None,
     callback: Callable[[int], None] | None = None,
     contacts: ContactOptions | None = None,
+    checks: Sequence[SiteConstraint] = (),
 ) -> TrackResult:
     """Track an articulated body through a video with geometric constraints (eq. 9).
 
@@ -1780,13 +1822,16 @@ def track(
     options : TrackerOptions, default ``TrackerOptions()``
     callback : callable, called with each frame index after that frame is done
     contacts : ContactOptions, optional, contacts found automatically (``geotrack.contacts``)
+    checks : sequence of SiteConstraint, known loci checked every frame, not enforced
+        (:class:`Tracker`)
 
     Returns
     -------
     TrackResult
     """
     check_cameras(camera)
-    return drive(Tracker(camera, model, q0, constraints, options, contacts), frames, callback)
+    tracker = Tracker(camera, model, q0, constraints, options, contacts, checks)
+    return drive(tracker, frames, callback)
 
 
 def drive(tracker, frames, callback: Callable[[int], None] | None = None) -> TrackResult:

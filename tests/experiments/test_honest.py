@@ -11,6 +11,8 @@ Short clips at 160x120 keep this well under a minute (measured 20 s): 12 frames 
 to estimate, which the method must say, while the planted feet still hold).
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -97,7 +99,19 @@ def test_every_method_declares_what_it_reads():
     for m in registry.METHODS.values():
         assert m.reads <= registry.CONSTRAINTS | registry.PRIOR, m.name
     assert registry.METHODS["estimated"].reads == registry.PRIOR
-    assert "constraints" not in registry.METHODS["gradient"].reads
+    assert "constraints" not in registry.METHODS["paper-gradient"].reads
+
+
+def test_gradient_only_reads_the_constraints_as_checks_only(clips):
+    # "gradient" gets the scene's constraints as checks: they make its status (off_locus),
+    # never its track, which is the one made without them.
+    seq = clips["door-full"]
+    method = registry.METHODS["gradient"]
+    with_them = method.fn(_context(seq, method.reads, []))
+    without = method.fn(dataclasses.replace(_context(seq, method.reads, []), constraints=()))
+    np.testing.assert_array_equal(with_them.qpos, without.qpos)
+    assert np.isnan(without.diagnostics["check_distance_m"]).all()
+    assert np.isfinite(with_them.diagnostics["check_distance_m"]).all()
 
 
 @pytest.mark.parametrize("scene", ["ski", "door-full"])

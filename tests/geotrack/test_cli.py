@@ -248,3 +248,30 @@ def test_a_distorted_camera_file_is_undistorted_before_tracking(inputs, tmp_path
     out = tmp_path / "out"
     assert cli.main(["track", *args, "--out", str(out), "--max-frames", "3"]) == 0
     assert len(pd.read_csv(out / "diagnostics.csv")) == 3
+
+
+def test_checks_make_the_status_not_the_track(inputs, tmp_path):
+    # --checks with the constraints file and no --constraints: the gradient-only track of
+    # the API, and every frame's distance of the tip from its sphere in diagnostics.csv
+    args = [
+        a for a in inputs["args"] if a != "--constraints" and not a.endswith("constraints.json")
+    ]
+    out = tmp_path / "out"
+    checks = str(inputs["dir"] / "constraints.json")
+    assert cli.main(["track", *args, "--checks", checks, "--no-video", "--out", str(out)]) == 0
+    model = geotrack.BodyModel.from_file(
+        inputs["dir"] / "model" / "arm.xml", tracked_joints=["shoulder_yaw", "shoulder_pitch"]
+    )
+    api = geotrack.track(
+        inputs["frames"],
+        inputs["camera"],
+        model,
+        inputs["qpos"][0],
+        options=geotrack.TrackerOptions(pyramid_levels=2),
+    )
+    np.testing.assert_allclose(pd.read_csv(out / "qpos.csv").to_numpy()[:, 2:], api.qpos, atol=1e-9)
+    diag = pd.read_csv(out / "diagnostics.csv")
+    tip = np.array([model.site_positions(q, ["tip"])[0] for q in api.qpos])
+    want = inputs["constraints"][0].surface.distance(tip)
+    np.testing.assert_allclose(diag["check_distance_m"], want, atol=1e-9)
+    assert diag["constraint_distance_m"].isna().all()

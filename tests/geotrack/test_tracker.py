@@ -29,6 +29,7 @@ def test_track_sees_no_ground_truth():
         "options",
         "callback",
         "contacts",  # which sites may touch the ground, and the rule: no ground truth
+        "checks",  # known loci, as the constraints: reported, not enforced
     ]
 
 
@@ -408,6 +409,47 @@ def test_a_constrained_sites_deviation_is_below_its_bound(arm, arm_camera, circl
     assert all(0 < x.site_deviation_m <= x.site_sensitivity_m for x in d)
 
 
+def test_checks_report_the_sites_distance_and_leave_the_track_alone(arm, arm_camera, circle_clip):
+    # The circle clip's loci as checks: the gradient-only track is the same to the bit,
+    # every frame reports the palm's distance from them, and no frame is off them by 5 mm
+    # (measured: 1.9 mm at most). Moved 2 cm, the plane is 15-23 mm from the palm in every
+    # frame: DEGRADED, off_locus, from frame 0 on (frame 0 is at q0).
+    frames, truth, cons = circle_clip
+    free = geotrack.track(frames, arm_camera, arm, truth[0])
+    checked = geotrack.track(frames, arm_camera, arm, truth[0], checks=cons)
+    np.testing.assert_array_equal(checked.qpos, free.qpos)
+    palm = np.array([arm.site_positions(q, ["palm"])[0] for q in checked.qpos])
+    want = np.max([c.surface.distance(palm) for c in cons], axis=0)
+    got = np.array([d.check_distance_m for d in checked.diagnostics])
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    assert got.max() < 0.005 and got.max() > 0
+    assert [d.status for d in checked.diagnostics] == [d.status for d in free.diagnostics]
+    assert all(np.isnan(d.check_distance_m) for d in free.diagnostics)
+    height = cons[1].surface.offset
+    wrong = (geotrack.SiteConstraint("palm", geotrack.Plane([0, 0, 1], height + 0.02)),)
+    off = geotrack.track(frames[:5], arm_camera, arm, truth[0], checks=wrong)
+    assert all("off_locus" in d.issues for d in off.diagnostics)
+    assert off.status is geotrack.TrackStatus.DEGRADED
+
+
+def test_a_check_holds_only_while_its_schedule_is_on(arm, arm_camera, circle_clip):
+    frames, truth, cons = circle_clip
+    height = cons[1].surface.offset
+    active = np.array([True, True, False, False, True])
+    wrong = geotrack.SiteConstraint("palm", geotrack.Plane([0, 0, 1], height + 0.02), active=active)
+    d = geotrack.track(frames[:5], arm_camera, arm, truth[0], checks=[wrong]).diagnostics
+    assert [np.isnan(x.check_distance_m) for x in d] == list(~active)
+    assert ["off_locus" in x.issues for x in d] == list(active)
+    with pytest.raises(geotrack.GeoTrackError, match="site"):
+        geotrack.track(
+            frames[:2],
+            arm_camera,
+            arm,
+            truth[0],
+            checks=[geotrack.SiteConstraint("no_such_site", cons[0].surface)],
+        )
+
+
 def test_a_frame_without_evidence_is_not_ok():
     # No body with enough textured reference points in view: the correlation is NaN and
     # the pose cannot be checked against the image, so the frame must not say OK.
@@ -453,6 +495,7 @@ def test_rule_issues_are_the_issues_frame_issues_derives():
             issues=("constraint_far_at_q0",),
             active_limits=("knee",),
             image_pull_px=100.0,
+            check_distance_m=1.0,
             sensitivity_m=1.0,
             texture=0.0,
             visible_fraction=0.0,
