@@ -204,6 +204,7 @@ _RULE_FIELDS = (
     "ncc",
     "ncc_min",
     "constraint_distance_m",
+    "check_distance_m",
     "image_pull_px",
     "sensitivity_m",
     "site_sensitivity_m",

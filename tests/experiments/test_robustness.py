@@ -203,13 +203,14 @@ def test_rescore_with_the_default_options_gives_the_recorded_status():
     diags = _diagnostics([1.0, 9.0, 1.0])
     diags += _diagnostics([1.0], issues=("diverged",))  # a solver event is kept
     diags += _diagnostics([1.0], constraint_distance_m=0.01, active_limits=("knee",))
-    frames = _columns(diags, site=[1.0] * 5, mpjpe=[1.0] * 5)
+    diags += _diagnostics([1.0], check_distance_m=0.03)  # a gradient-only run off its locus
+    frames = _columns(diags, site=[1.0] * 6, mpjpe=[1.0] * 6)
     recorded = frames["status"] != "OK"
-    assert list(recorded) == [False, True, False, True, True]
+    assert list(recorded) == [False, True, False, True, True, True]
     alarm = robustness.rescore(frames, geotrack.TrackerOptions())
     np.testing.assert_array_equal(alarm, recorded)
-    looser = geotrack.TrackerOptions(max_sensitivity_m=0.01)
-    assert list(robustness.rescore(frames, looser)) == [False, False, False, True, True]
+    looser = geotrack.TrackerOptions(max_sensitivity_m=0.01, check_tolerance_m=0.05)
+    assert list(robustness.rescore(frames, looser)) == [False, False, False, True, True, False]
     with pytest.raises(GeoTrackError, match="diag_"):
         robustness.rescore(frames.drop(columns=["diag_sensitivity_m"]), looser)
 
