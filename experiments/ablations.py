@@ -26,6 +26,7 @@ scheduler; finished tasks are kept for a rerun).
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -35,7 +36,7 @@ import pandas as pd
 import geotrack
 from experiments import figures as F
 from experiments.executor import Render, Track, run_tasks
-from experiments.io import save_figure, staged_dir, write_csv
+from experiments.io import save_figure, staged_dir, write_csv, write_json
 from geotrack.errors import GeoTrackError
 
 __all__ = [
@@ -276,12 +277,15 @@ def run_ablation(
     scheduler=None,
     resume=True,
     cells=None,
+    metadata=None,
 ) -> Path:
     """Run one ablation on one scene; returns the aggregated CSV's path.
 
     ``seeds`` (a list) are the render seeds of the noisy settings (default ``seed`` to
     ``seed + 2``); the tasks run on :func:`experiments.executor.run_tasks` with ``workers``
     or on ``scheduler``, finished ones kept for a rerun (``resume``).
+    ``metadata(config, wall_s, methods)`` makes the record written as
+    ``<kind>_<scene>_run.json`` (:func:`experiments.run.run_metadata`).
     """
     if kind == "robustness":
         from experiments.robustness import run_robustness
@@ -297,7 +301,9 @@ def run_ablation(
             workers=workers,
             scheduler=scheduler,
             resume=resume,
+            metadata=metadata,
         )[0]
+    t0 = time.perf_counter()
     methods = list(methods or _DEFAULT_METHODS[kind])
     tasks, param = _tasks(
         kind,
@@ -332,4 +338,21 @@ def run_ablation(
             fig = _plot(agg, param, scene, kind)
             save_figure(fig, tmp / f"{kind}_{scene}.png")
             plt.close(fig)
+        if metadata is not None:
+            config = {
+                "kind": kind,
+                "scene": scene,
+                "seed": seed,
+                "seeds": seeds,
+                "methods": methods,
+                "n_frames": n_frames,
+                "width": width,
+                "height": height,
+                "noise_sigma": noise_sigma,
+                "shading": shading,
+                "workers": "scheduler" if scheduler else workers,
+                "scheduler": scheduler,
+            }
+            record = metadata(config, time.perf_counter() - t0, methods)
+            write_json(tmp / f"{kind}_{scene}_run.json", record)
     return Path(out) / f"{kind}_{scene}.csv"

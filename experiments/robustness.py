@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import fnmatch
 import itertools
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,7 +45,7 @@ import pandas as pd
 import geotrack
 from experiments.ablations import aggregate
 from experiments.executor import Render, Track, run_tasks
-from experiments.io import save_figure, staged_dir, write_csv, write_text
+from experiments.io import save_figure, staged_dir, write_csv, write_json, write_text
 from geotrack.errors import GeoTrackError
 from geotrack.tracker import RULE_ISSUES, FrameDiagnostics, FrameStatus, frame_issues, frame_status
 
@@ -423,6 +424,7 @@ def run_robustness(
     workers=1,
     scheduler=None,
     resume=True,
+    metadata=None,
 ) -> list[Path]:
     """Run the matrix on ``scenes``; returns the aggregated CSV of each scene.
 
@@ -438,7 +440,12 @@ def run_robustness(
         Default :data:`VARIANTS`.
     n_frames : int, optional
         Clip length (default the scene's); for quick checks.
+    metadata : callable, optional
+        ``metadata(config, wall_s, methods)`` makes the record written beside each scene's
+        tables as ``robustness_<scene>_run.json`` (and ``robustness_all_run.json`` for
+        several scenes; :func:`experiments.run.run_metadata`: commit, machine, versions).
     """
+    t0 = time.perf_counter()
     cell_list = cells(cells_patterns)
     seeds = list(SEEDS if seeds is None else seeds)
     methods = list(methods or METHODS)
@@ -471,7 +478,19 @@ def run_robustness(
             ignore_index=True,
         )
         by_scene[scene] = (runs, frames)
-    return write_outputs(out, by_scene)
+    config = {
+        "kind": "robustness",
+        "scenes": list(scenes),
+        "seeds": seeds,
+        "cells": [c.name for c in cell_list],
+        "methods": methods,
+        "variants": variants,
+        "n_frames": n_frames,
+        "workers": "scheduler" if scheduler else workers,
+        "scheduler": scheduler,
+    }
+    record = metadata(config, time.perf_counter() - t0, methods) if metadata else None
+    return write_outputs(out, by_scene, record)
 
 
 #: Columns that say which run a row belongs to (besides ``method``).
@@ -513,9 +532,10 @@ def criterion_table(agg: pd.DataFrame, method: str = "constrained") -> pd.DataFr
     return pd.DataFrame(rows)
 
 
-def write_outputs(out, by_scene: dict) -> list[Path]:
+def write_outputs(out, by_scene: dict, record: dict | None = None) -> list[Path]:
     """Write the matrix's tables and figures for ``{scene: (runs, frames)}`` (one summary
-    row per run; the per-frame rows with the tracker's ``diag_*`` evidence) into ``out``."""
+    row per run; the per-frame rows with the tracker's ``diag_*`` evidence) into ``out``;
+    ``record`` (the run's provenance) as each table set's ``_run.json``."""
     paths = []
     every_frame = []
     with staged_dir(out) as tmp:
@@ -541,6 +561,10 @@ def write_outputs(out, by_scene: dict) -> list[Path]:
             save_figure(fig, tmp / f"robustness_{scene}.png")
             plt.close(fig)
             paths.append(Path(out) / f"robustness_{scene}.csv")
+            if record is not None:
+                write_json(tmp / f"robustness_{scene}_run.json", record)
         if len(by_scene) > 1:
             _write_detector(tmp, "all", pd.concat(every_frame, ignore_index=True))
+            if record is not None:
+                write_json(tmp / "robustness_all_run.json", record)
     return paths

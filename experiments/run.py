@@ -15,8 +15,8 @@ Usage::
 Outputs go to ``--out`` or under ``./results/`` of the current directory: ``<scene>/`` gets
 the files listed in :mod:`experiments.report` (plus SHA256SUMS of the trajectories);
 ``benchmark/`` the leaderboard (:mod:`experiments.benchmark`); ``ablations/`` the
-``<kind>_<scene>.csv`` and ``.png`` (:mod:`experiments.ablations`,
-:mod:`experiments.robustness`). ``--jobs`` is an alias of ``--workers``. Everything
+``<kind>_<scene>.csv`` and ``.png`` with their ``<kind>_<scene>_run.json``
+(:mod:`experiments.ablations`, :mod:`experiments.robustness`). ``--jobs`` is an alias of ``--workers``. Everything
 parallel runs on :mod:`experiments.executor`. Ctrl-C exits with 130 and leaves no
 half-written file.
 
@@ -593,6 +593,7 @@ def _run(args, methods, kind, scenes, outs) -> int:
             n_frames=args.frames,
             progress=progress,
             resume=not args.no_resume,
+            metadata=run_metadata,
             **execution,
         )
         if kind == "robustness":

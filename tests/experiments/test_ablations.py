@@ -1,6 +1,7 @@
 """Ablation bookkeeping: aggregation over seeds, component switches, the weight sweep."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pandas as pd
@@ -8,6 +9,7 @@ import pytest
 
 import geotrack
 from experiments import ablations, executor
+from experiments.run import run_metadata
 
 
 def test_aggregate_reports_median_and_min_max_over_seeds():
@@ -61,9 +63,18 @@ def test_component_switch_with_a_missing_field_is_a_clear_error():
 def test_ablation_writes_csv_and_figure(kind, sequence, oracles, tmp_path, monkeypatch):
     monkeypatch.setattr(executor, "_load", lambda render: sequence)
     path = ablations.run_ablation(
-        kind, "synthetic", out=tmp_path, methods=oracles, progress=False, resume=False
+        kind,
+        "synthetic",
+        out=tmp_path,
+        methods=oracles,
+        progress=False,
+        resume=False,
+        metadata=run_metadata,
     )
     agg = pd.read_csv(path)
+    record = json.loads((tmp_path / f"{kind}_synthetic_run.json").read_text())
+    assert record["config"]["kind"] == kind and record["methods"] == list(oracles)
+    assert record["git"]["commit"] and record["versions"]["numpy"]
     param = {"weights": "weight", "noise": "noise_sigma", "shading": "shading"}[kind]
     n_values = {
         "weights": len(ablations.WEIGHTS),

@@ -1,6 +1,7 @@
 """The robustness matrix: cells, tracker variants, per-cell tables, the loss detector."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pandas as pd
@@ -8,6 +9,7 @@ import pytest
 
 import geotrack
 from experiments import executor, robustness
+from experiments.run import run_metadata
 from geotrack.errors import GeoTrackError
 
 
@@ -114,9 +116,14 @@ def test_matrix_subset_writes_tables_heatmap_frames_and_detector(
         variants=variants,
         progress=False,
         resume=False,
+        metadata=run_metadata,
     )
     agg = pd.read_csv(paths[0])
     assert len(agg) == 2 * len(variants) * len(oracles)  # 2 cells (noise levels)
+    record = json.loads((tmp_path / "robustness_synthetic_run.json").read_text())
+    assert record["config"]["seeds"] == [0, 1] and record["config"]["variants"] == variants
+    assert len(record["config"]["cells"]) == 2 and record["git"]["commit"]
+    assert record["machine"]["cpu_count"] and record["wall_time_s"] > 0
     for m in robustness.METRICS:
         assert {m, f"{m}_min", f"{m}_max"} <= set(agg)
     assert set(agg["n_seeds"]) == {2} and set(agg["lost_runs"]) == {0}
