@@ -16,9 +16,9 @@ Outputs go to ``--out`` or under ``./results/`` of the current directory: ``<sce
 the files listed in :mod:`experiments.report` (plus SHA256SUMS of the trajectories);
 ``benchmark/`` the leaderboard (:mod:`experiments.benchmark`); ``ablations/`` the
 ``<kind>_<scene>.csv`` and ``.png`` with their ``<kind>_<scene>_run.json``
-(:mod:`experiments.ablations`, :mod:`experiments.robustness`). ``--jobs`` is an alias of ``--workers``. Everything
-parallel runs on :mod:`experiments.executor`. Ctrl-C exits with 130 and leaves no
-half-written file.
+(:mod:`experiments.ablations`, :mod:`experiments.robustness`). ``--jobs`` is an alias of
+``--workers``. Everything parallel runs on :mod:`experiments.executor`. Ctrl-C exits with
+130 and leaves no half-written file.
 
 ``--cameras N`` (2 to 4; single runs and the benchmark) renders N cameras and tracks all
 their views with the methods that take several (``Method.views``: gradient, constrained,
