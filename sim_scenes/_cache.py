@@ -12,10 +12,14 @@ else decides its pixels:
   tracker is not among them, so editing it keeps the renders;
 - the MuJoCo version;
 - the OpenGL backend (``MUJOCO_GL``): EGL and OSMesa rasterise edges differently, ~1 % of
-  the mask pixels.
+  the mask pixels;
+- the BLAS kernels, when they are not the reference ones (``geotrack._blas``): the scenes'
+  inverse kinematics amplify their rounding (a door trajectory moved by 7-73 mrad under
+  OpenBLAS's AVX-512 kernels), so a render made by a process that loaded numpy before
+  geotrack is never read by one that pinned the kernels, nor the other way round.
 
 The key depends on file contents and relative names only, so it is the same in every
-process and on every machine with the same versions.
+process and on every machine with the same versions and kernels.
 
 Files are written atomically (:func:`sim_scenes.sequence.atomic_write`), so concurrent
 renders of the same key at worst do the work twice. A damaged file (truncated, bit-flipped:
@@ -37,6 +41,7 @@ from functools import lru_cache
 from pathlib import Path
 
 from geotrack import _gl
+from geotrack._blas import REFERENCE_CORETYPE
 from geotrack.errors import GeoTrackError
 from sim_scenes.sequence import FORMAT_VERSION, read_metadata, stale_temporary_files
 
@@ -108,8 +113,8 @@ def _geotrack_closure(sources: list[Path]) -> list[Path]:
 
 
 #: sim_scenes modules that never decide a pixel of a render: the command line, the video
-#: and file export of a finished sequence, signal handling.
-_NOT_RENDERING = frozenset({"__main__.py", "export.py", "_signals.py"})
+#: and file export of a finished sequence, signal handling, this cache.
+_NOT_RENDERING = frozenset({"__main__.py", "export.py", "_signals.py", "_cache.py"})
 
 
 def render_sources() -> list[Path]:
@@ -131,6 +136,22 @@ def code_version() -> str:
     return h.hexdigest()[:16]
 
 
+def blas_kernels() -> str | None:
+    """The BLAS libraries and kernels loaded in this process (``"openblas SkylakeX"``),
+    when they are not all OpenBLAS with :data:`geotrack._blas.REFERENCE_CORETYPE`; None
+    when they are (a key then stays what it was before kernels were part of it)."""
+    from threadpoolctl import threadpool_info
+
+    found = sorted(
+        {
+            f"{i.get('internal_api')} {i.get('architecture')}"
+            for i in threadpool_info()
+            if i.get("user_api") == "blas"
+        }
+    )
+    return None if found == [f"openblas {REFERENCE_CORETYPE}"] else ", ".join(found)
+
+
 def key(config: dict) -> str:
     """The cache key of a render ``config`` (a dict with the :data:`KEY_FIELDS`, and
     ``n_cameras`` for a render of several cameras: one camera keeps the key it had before
@@ -140,15 +161,16 @@ def key(config: dict) -> str:
     fields = {k: config[k] for k in KEY_FIELDS}
     if config.get("n_cameras", 1) != 1:
         fields["n_cameras"] = config["n_cameras"]
-    payload = json.dumps(
-        {
-            "config": fields,
-            "code": code_version(),
-            "mujoco": mujoco.__version__,
-            "gl": _gl.backend(),
-        },
-        sort_keys=True,
-    )
+    identity = {
+        "config": fields,
+        "code": code_version(),
+        "mujoco": mujoco.__version__,
+        "gl": _gl.backend(),
+    }
+    kernels = blas_kernels()
+    if kernels is not None:
+        identity["blas"] = kernels
+    payload = json.dumps(identity, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:24]
 
 

@@ -373,6 +373,20 @@ def test_the_key_is_the_same_in_every_process_and_differs_per_gl_backend():
     assert _key_in_subprocess(MUJOCO_GL=other) != here
 
 
+def test_the_key_differs_per_blas_kernels(monkeypatch):
+    # Renders made with other kernels (numpy loaded before geotrack: OpenBLAS's own choice)
+    # are kept apart; Sandybridge's kernels run on every CPU the reference ones run on.
+    from threadpoolctl import threadpool_info
+
+    if _cache.blas_kernels() is not None or not threadpool_info():
+        pytest.skip("this process does not compute with the reference kernels")
+    here = _cache.key(_CONFIG)
+    gl = os.environ["MUJOCO_GL"]
+    assert _key_in_subprocess(MUJOCO_GL=gl, OPENBLAS_CORETYPE="Sandybridge") != here
+    monkeypatch.setattr(_cache, "blas_kernels", lambda: "openblas SkylakeX")
+    assert _cache.key(_CONFIG) != here
+
+
 def test_the_key_changes_with_mujoco_and_config(monkeypatch):
     import mujoco
 
@@ -391,7 +405,8 @@ def test_the_key_covers_the_geotrack_modules_a_render_imports():
     assert not closure & {"tracker.py", "fusion.py", "visibility.py", "__init__.py"}
     # nor do the command line and the export of finished sequences (videos)
     own = {p.name for p in _cache.render_sources() if p.parent.name == "sim_scenes"}
-    assert not own & {"__main__.py", "export.py", "_signals.py"} and "door.py" in own
+    assert not own & {"__main__.py", "export.py", "_signals.py", "_cache.py"}
+    assert "door.py" in own
 
 
 def test_the_closure_follows_imports_of_every_form(tmp_path):
