@@ -14,6 +14,9 @@
   ``best`` marks the surface the track used, ``photometric``, ``newton_step_mm``,
   ``accepted`` and ``pull_px`` (:func:`geotrack.estimate.image_pull`) what the estimation
   saw at that round (written only when such a method ran);
+- ``detector.csv``, ``detector.md``: the loss detector scored on every frame of every run,
+  per scene and method (:func:`detector_rows`; bad, good and alarm as in
+  :mod:`experiments.robustness`);
 - ``run.json``: settings, seeds, worker count, wall time, commit, versions.
 
 The protocol (dev seeds 0–9 for tuning, test seeds 100–109 for reporting) is written in
@@ -33,6 +36,7 @@ from scipy import stats
 from experiments.executor import Render, Track, run_tasks
 from experiments.io import staged_dir, write_csv, write_json, write_text
 from experiments.methods import get_methods
+from experiments.robustness import detector_markdown, detector_note, detector_table
 
 __all__ = [
     "DEV_SEEDS",
@@ -256,6 +260,7 @@ def run_benchmark(
     )
     runs = pd.DataFrame([r.summary for r in results])
     surfaces = surface_rows(results)
+    detector = detector_rows(results)
     board = leaderboard(runs)
     wall = time.perf_counter() - t0
     config = {
@@ -281,10 +286,27 @@ def run_benchmark(
         write_csv(tmp / "leaderboard.csv", board, float_format="%.6g")
         if len(surfaces):
             write_csv(tmp / "surfaces.csv", surfaces, float_format="%.6g")
+        if len(detector):
+            write_csv(tmp / "detector.csv", detector, float_format="%.6g")
+            write_text(tmp / "detector.md", detector_note() + detector_markdown(detector, "run"))
         write_text(tmp / "leaderboard.md", leaderboard_markdown(board, runs, meta))
         record = metadata(config, wall, methods) if metadata else {"config": config}
         write_json(tmp / "run.json", record)
     return board, runs
+
+
+def detector_rows(results) -> pd.DataFrame:
+    """The loss detector's confusion table over the frames of ``results`` (one row per
+    ``"<scene> <method>"``, then ``all``): bad frames flagged (recall), good frames
+    flagged (false alarms), as :func:`experiments.robustness.detector_table` scores the
+    matrix; empty when no run has per-frame statuses and site errors."""
+    cols = ["scene", "method", "frame", "status", "site_err_mm", "mpjpe_mm"]
+    parts = [r.frames[cols] for r in results if set(cols) <= set(r.frames)]
+    if not parts:
+        return pd.DataFrame()
+    frames = pd.concat(parts, ignore_index=True)
+    frames.insert(0, "run", frames["scene"].astype(str) + " " + frames["method"].astype(str))
+    return detector_table(frames, by="run")
 
 
 def surface_rows(results) -> pd.DataFrame:

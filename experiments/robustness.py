@@ -341,15 +341,19 @@ def detector_markdown(table: pd.DataFrame, by: str = "variant") -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
-    table = detector_table(frames)
-    write_csv(out / f"robustness_{name}_detector.csv", table, float_format="%.6g")
-    note = (
+def detector_note() -> str:
+    """What the detector tables count (their markdown's first paragraph)."""
+    return (
         f"Bad frame: site error > {BAD_SITE_MM:g} mm or MPJPE > {BAD_MPJPE_MM:g} mm; good: "
         f"site error < {GOOD_SITE_MM:g} mm and MPJPE < {GOOD_MPJPE_MM:g} mm; alarm: status "
         f"!= {OK_STATUS}; frame 0 not scored.\n\n"
     )
-    write_text(out / f"robustness_{name}_detector.md", note + detector_markdown(table))
+
+
+def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
+    table = detector_table(frames)
+    write_csv(out / f"robustness_{name}_detector.csv", table, float_format="%.6g")
+    write_text(out / f"robustness_{name}_detector.md", detector_note() + detector_markdown(table))
     mine = frames[frames["variant"] == DEFAULT_VARIANT] if "variant" in frames else frames
     if mine.empty or "diag_sensitivity_m" not in mine:
         return

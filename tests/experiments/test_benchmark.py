@@ -86,6 +86,12 @@ def test_benchmark_writes_leaderboard_runs_and_run_json(sequence, oracles, tmp_p
     assert meta["config"]["seed_set"] == "test"
     assert not list(tmp_path.glob(".*"))  # the staging directory is gone
     assert not (tmp_path / "surfaces.csv").exists()  # no method estimated a surface
+    det = pd.read_csv(tmp_path / "detector.csv").set_index("run")
+    assert list(det.index) == ["synthetic oracle-truth", "synthetic oracle-shift", "all"]
+    # the truth's frames are good and OK; 10 mm off is neither good nor bad
+    assert det.loc["synthetic oracle-truth", "good"] == 5 * (len(sequence.qpos) - 1)
+    assert det.loc["all", "alarms_on_good"] == 0 and det.loc["all", "bad"] == 0
+    assert "| synthetic oracle-shift |" in (tmp_path / "detector.md").read_text()
 
 
 def test_surface_rows_tag_each_estimated_surface_with_its_run():
