@@ -112,7 +112,8 @@ def test_the_overlay_video_has_one_frame_per_input_frame(tracked):
     assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 160
 
 
-def test_the_command_line_tracks_like_the_python_api(tracked, inputs):
+def _api_track(inputs, constraints=()):
+    """The inputs' model (the command line's --tracked-joints) and its track by the API."""
     model = geotrack.BodyModel.from_file(
         inputs["dir"] / "model" / "arm.xml", tracked_joints=["shoulder_yaw", "shoulder_pitch"]
     )
@@ -121,9 +122,14 @@ def test_the_command_line_tracks_like_the_python_api(tracked, inputs):
         inputs["camera"],
         model,
         inputs["qpos"][0],
-        constraints=inputs["constraints"],
+        constraints=constraints,
         options=geotrack.TrackerOptions(pyramid_levels=2),
     )
+    return model, api
+
+
+def test_the_command_line_tracks_like_the_python_api(tracked, inputs):
+    _, api = _api_track(inputs, inputs["constraints"])
     cli_q = pd.read_csv(tracked / "qpos.csv").to_numpy()[:, 2:]
     # PNG frames are lossless: the same frames, the same numbers
     np.testing.assert_allclose(cli_q, api.qpos, atol=1e-9)
@@ -259,16 +265,7 @@ def test_checks_make_the_status_not_the_track(inputs, tmp_path):
     out = tmp_path / "out"
     checks = str(inputs["dir"] / "constraints.json")
     assert cli.main(["track", *args, "--checks", checks, "--no-video", "--out", str(out)]) == 0
-    model = geotrack.BodyModel.from_file(
-        inputs["dir"] / "model" / "arm.xml", tracked_joints=["shoulder_yaw", "shoulder_pitch"]
-    )
-    api = geotrack.track(
-        inputs["frames"],
-        inputs["camera"],
-        model,
-        inputs["qpos"][0],
-        options=geotrack.TrackerOptions(pyramid_levels=2),
-    )
+    model, api = _api_track(inputs)
     np.testing.assert_allclose(pd.read_csv(out / "qpos.csv").to_numpy()[:, 2:], api.qpos, atol=1e-9)
     diag = pd.read_csv(out / "diagnostics.csv")
     tip = np.array([model.site_positions(q, ["tip"])[0] for q in api.qpos])
