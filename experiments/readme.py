@@ -13,6 +13,8 @@ NAME                 table
                      detector's confusion table (NAME a scene or ``all``)
 ``sweep-NAME``       ``results/ablations/robustness_NAME_detector_sweep.csv``: recall
                      and false alarms per bound of ``weakly_determined``
+``DIR-detector``     ``results/DIR/detector.csv``: the loss detector of a benchmark run
+                     (per scene and method; e.g. ``benchmark_detector-detector``)
 ===================  ================================================================
 """
 
@@ -80,6 +82,13 @@ def render_block(name: str, results: Path) -> str:
         if scene not in set(board["scene"]):
             raise ValueError(f"block {name!r}: scene {scene!r} is not in the leaderboard")
         return benchmark.scene_markdown(board, runs, scene)
+    if name.endswith("-detector"):
+        where = name[: -len("-detector")]
+        table = _read(
+            results / where / "detector.csv",
+            f"python -m experiments.run benchmark --out results/{where}",
+        )
+        return robustness.detector_markdown(table, "run")
     for prefix, suffix, markdown in (
         ("detector-", "detector", robustness.detector_markdown),
         ("sweep-", "detector_sweep", robustness.sweep_markdown),
@@ -93,7 +102,7 @@ def render_block(name: str, results: Path) -> str:
             return markdown(table)
     raise ValueError(
         f"unknown README block {name!r}; blocks are SCENE-table, leaderboard-SCENE, "
-        "detector-NAME, sweep-NAME"
+        "detector-NAME, sweep-NAME, DIR-detector"
     )
 
 

@@ -53,3 +53,23 @@ def test_unknown_block_and_missing_csv_are_clear_errors(tmp_path, capsys):
     assert readme.main(["--readme", str(path), "--results", str(tmp_path), "--check"]) == 1
     err = capsys.readouterr().err
     assert "summary.csv is missing; make it with python -m experiments.run ski" in err
+
+
+def test_a_benchmark_detector_block_reads_that_runs_table(tmp_path):
+    from experiments import robustness
+
+    frames = pd.DataFrame(
+        {
+            "run": ["door gradient"] * 3,
+            "frame": [1, 2, 3],
+            "status": ["DEGRADED", "OK", "OK"],
+            "site_err_mm": [30.0, 1.0, 1.0],
+            "mpjpe_mm": [1.0, 1.0, 1.0],
+        }
+    )
+    (tmp_path / "bench").mkdir()
+    robustness.detector_table(frames, by="run").to_csv(tmp_path / "bench" / "detector.csv")
+    body = readme.render_block("bench-detector", tmp_path)
+    assert "| door gradient | 3 | 1 | 2 | 100.0 % (1/1) | 0.0 % (0/2) |" in body
+    with pytest.raises(FileNotFoundError, match="--out results/other"):
+        readme.render_block("other-detector", tmp_path)
