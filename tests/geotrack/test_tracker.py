@@ -412,8 +412,8 @@ def test_a_constrained_sites_deviation_is_below_its_bound(arm, arm_camera, circl
 def test_checks_report_the_sites_distance_and_leave_the_track_alone(arm, arm_camera, circle_clip):
     # The circle clip's loci as checks: the gradient-only track is the same to the bit,
     # every frame reports the palm's distance from them, and no frame is off them by 5 mm
-    # (measured: 1.9 mm at most). Moved 2 cm, the plane is 15-23 mm from the palm in every
-    # frame: DEGRADED, off_locus, from frame 0 on (frame 0 is at q0).
+    # (measured: 2.4 mm at most). Moved 2 cm, the plane is 20.0-21.0 mm from the palm in the
+    # first five frames: DEGRADED, off_locus, from frame 0 on (frame 0 is at q0).
     frames, truth, cons = circle_clip
     free = geotrack.track(frames, arm_camera, arm, truth[0])
     checked = geotrack.track(frames, arm_camera, arm, truth[0], checks=cons)
