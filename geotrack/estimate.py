@@ -62,6 +62,7 @@ the first pose and the constraint's family (and any known direction).
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 import logging
@@ -715,12 +716,16 @@ def _estimate(
     if not all(isinstance(c, SiteConstraint) for c in extra):
         raise GeoTrackError("constraints must be a sequence of geotrack.SiteConstraint")
 
+    from geotrack.tracker import quiet_status
+
     def run(index, surface):
+        # every run is a step of the estimation: its frames' statuses go to the debug log
         cons = extra if surface is None else extra + _constraints(surface, sites, opt.weight)
         cb = None if callback is None else (lambda i: callback(index, i))
-        return track_fn(
-            frames, camera, model, q0, constraints=cons, options=opt.tracker, callback=cb
-        )
+        with quiet_status():
+            return track_fn(
+                frames, camera, model, q0, constraints=cons, options=opt.tracker, callback=cb
+            )
 
     initial_track = None
     if initial is not None:
@@ -769,7 +774,30 @@ def _estimate(
         best.surface, best.track, tuple(rounds), status, best.index, source, initial_track,
         message, opt.method, _criterion_used(rounds, opt), names, cov, opt.dispute_px, sites,
     )  # fmt: skip
-    return dataclasses.replace(est, track=est.review(est.track))
+    est = dataclasses.replace(est, track=est.review(est.track))
+    _log_returned(est)
+    return est
+
+
+def _log_returned(est: SurfaceEstimate) -> None:
+    """One info line on the returned run's track (the runs themselves log their frames'
+    statuses at DEBUG, :func:`geotrack.tracker.quiet_status`)."""
+    diags = getattr(est.track, "diagnostics", ())
+    if not diags:
+        return
+    from geotrack.tracker import FrameStatus
+
+    bad = [d for d in diags if d.status is not FrameStatus.OK]
+    issues = collections.Counter(i for d in bad for i in d.issues)
+    _log.info(
+        "estimate_surface: %s after %d runs; the returned run (%d): %d of %d frames not OK%s",
+        est.status.name,
+        len(est.rounds) + (est.initial_track is not None),
+        est.best_round,
+        len(bad),
+        len(diags),
+        f" ({', '.join(f'{k} {n}' for k, n in issues.most_common(3))})" if issues else "",
+    )
 
 
 def _choose(rounds, opt: EstimateOptions, status=None) -> EstimateRound:

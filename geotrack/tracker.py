@@ -34,6 +34,8 @@ constraint description.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import enum
 import logging
@@ -541,20 +543,42 @@ class TrackResult:
     status: TrackStatus = field(default=TrackStatus.OK)
 
 
+#: The level :func:`log_status` logs a frame that is not OK at (:func:`quiet_status`).
+_status_level: contextvars.ContextVar[int] = contextvars.ContextVar(
+    "status_level", default=logging.WARNING
+)
+
+
+@contextlib.contextmanager
+def quiet_status():
+    """Within it, :func:`log_status` logs at DEBUG: for tracking runs that are steps of a
+    computation rather than its result (section 3's estimation runs), so that the log
+    shows the statuses of the tracks a user gets. The runs' statuses stay in their
+    diagnostics."""
+    token = _status_level.set(logging.DEBUG)
+    try:
+        yield
+    finally:
+        _status_level.reset(token)
+
+
 def log_status(index: int, status: FrameStatus, issues: tuple[str, ...], last: tuple[str, ...]):
     """Log frame ``index``'s status when its issues differ from ``last`` (the previous
     frame's): a warning with the issues, or an info line when the track is OK again; a run
     of frames with the same issues is one line (every frame's status is in its
-    diagnostics). Returns ``issues``, the next call's ``last``."""
+    diagnostics). Both at DEBUG inside :func:`quiet_status`. Returns ``issues``, the next
+    call's ``last``."""
+    level = _status_level.get()
     if issues and issues != last:
-        log.warning(
+        log.log(
+            level,
             "frame %d: %s (%s); logged again when the status changes",
             index,
             status.name,
             "; ".join(f"{i}: {ISSUES[i][1]}" for i in issues),
         )
     elif not issues and last:
-        log.info("frame %d: OK again", index)
+        log.log(min(level, logging.INFO), "frame %d: OK again", index)
     return issues
 
 

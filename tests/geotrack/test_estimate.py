@@ -179,6 +179,45 @@ def test_max_rounds_is_reported(caplog):
     assert est.best_round == 2
 
 
+class LoggingFakeTracker(FakeTracker):
+    """FakeTracker whose runs log frame 1 as DEGRADED the way the tracker does, and return
+    diagnostics with that status."""
+
+    def __call__(self, *args, **kw):
+        from geotrack.tracker import FrameStatus, log_status
+
+        result = super().__call__(*args, **kw)
+        issues = ("constraint_unsatisfied",)
+        log_status(1, FrameStatus.DEGRADED, issues, ())
+        ok = SimpleNamespace(status=FrameStatus.OK, issues=())
+        bad = SimpleNamespace(status=FrameStatus.DEGRADED, issues=issues)
+        diags = tuple(bad if t == 1 else ok for t in range(len(result.qpos)))
+        return SimpleNamespace(qpos=result.qpos, status="degraded", diagnostics=diags)
+
+
+def test_estimation_runs_log_their_frames_at_debug_and_the_result_once(caplog):
+    """The estimation's runs are steps, not results: their frames' statuses go to the debug
+    log (one line per run here), the returned run gets one info line, and a track outside
+    the estimation warns again."""
+    from geotrack.tracker import FrameStatus, log_status
+
+    body = PointBody({"foot": [0, 0, 0]})
+    fake = LoggingFakeTracker(body, _on_plane(TRUE_PLANE))
+    with caplog.at_level(logging.DEBUG, logger="geotrack"):
+        est = _run(fake, body, site="foot", family="plane")
+    frames = [r for r in caplog.records if r.getMessage().startswith("frame 1: DEGRADED")]
+    assert len(frames) == len(fake.calls) >= 2
+    assert all(r.levelno == logging.DEBUG for r in frames)
+    (summary,) = [r for r in caplog.records if "the returned run" in r.getMessage()]
+    assert summary.levelno == logging.INFO
+    assert f"the returned run ({est.best_round}): 1 of 60 frames not OK" in summary.getMessage()
+    assert "constraint_unsatisfied 1" in summary.getMessage()
+    caplog.clear()
+    with caplog.at_level(logging.DEBUG, logger="geotrack"):
+        log_status(1, FrameStatus.DEGRADED, ("constraint_unsatisfied",), ())
+    assert [r.levelno for r in caplog.records] == [logging.WARNING]
+
+
 def test_four_ski_sites_share_one_plane():
     offsets = {"tip_l": [0.8, 0.1, 0], "tail_l": [-0.8, 0.1, 0],
                "tip_r": [0.8, -0.1, 0], "tail_r": [-0.8, -0.1, 0]}  # fmt: skip
