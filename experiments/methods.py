@@ -35,7 +35,7 @@ import numpy as np
 
 import geotrack
 from geotrack.errors import GeoTrackError
-from geotrack.estimate import EstimateOptions, estimate_surface
+from geotrack.estimate import EstimateOptions
 from geotrack.surfaces import Curve, FixedPoint, SiteConstraint
 
 __all__ = [
@@ -278,13 +278,6 @@ def true_locus(loci):
     raise GeoTrackError(f"a site with {len(loci)} constraint loci is not supported (1 or 2)")
 
 
-def _as_constraints(site: str, surface, weight: float) -> tuple:
-    """SiteConstraint(s) for an estimated surface: a Curve is applied as its two surfaces."""
-    if isinstance(surface, Curve):
-        return (SiteConstraint(site, surface.a, weight), SiteConstraint(site, surface.b, weight))
-    return (SiteConstraint(site, surface, weight),)
-
-
 def _fixed_at_start(ctx: MethodContext, prior) -> tuple:
     """A "point" prior's sites fixed where the given first pose puts them."""
     points = ctx.model.site_positions(ctx.q0, prior.sites)
@@ -336,10 +329,11 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     surface of the run nearest the joint problem's stationary point), with its constraint
     weight — one that leaves the image evidence a say — times ``ctx.weight_scale``. The
     start is a gradient-only run. Several surfaces are estimated one after the other, each
-    with the surfaces estimated before as known constraints. The method's result is one
-    more track with every estimated surface at the prior's weight (the user's trust in the
-    fact, as the scene's constraints carry for "constrained"), so that with the scenes'
-    equal weights the two methods differ only in the surfaces. The note names the method
+    with the surfaces estimated before as known constraints (geotrack.estimate_surfaces).
+    The method's result is one more track with every estimated surface at the prior's
+    weight (the user's trust in the fact, as the scene's constraints carry for
+    "constrained"), so that with the scenes' equal weights the two methods differ only in
+    the surfaces. The note names the method
     and criterion and the surface parameters' standard deviations. The final track is
     reviewed by each estimate (:meth:`geotrack.SurfaceEstimate.review`): where the image
     disputes an estimated surface, every frame is DEGRADED. The time per frame is the
@@ -349,29 +343,23 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     contacts = contact_options(ctx)
     surfaces = [p for p in ctx.prior if p.family not in ("point", "contact")]
     options = ctx.options(geotrack.TrackerOptions())
+    t0 = time.perf_counter()
+    callback = None if ctx.callback is None else (lambda _, run, i: ctx.callback(i, run))
+    estimates = geotrack.estimate_surfaces(
+        ctx.frames,
+        ctx.camera,
+        ctx.model,
+        ctx.q0,
+        surfaces,
+        constraints=fixed,
+        options=EstimateOptions(weight=_ESTIMATE_WEIGHT * ctx.weight_scale, tracker=options),
+        callback=callback,
+    )
+    final = geotrack.surface_constraints(estimates, surfaces, ctx.weight_scale)
     rounds: list[dict] = []
     notes: list[str] = []
-    estimates = []
-    known: tuple = ()  # estimated surfaces at the estimation weight
-    final: tuple = ()  # the same surfaces at the prior's weight
-    t0 = time.perf_counter()
-    for prior in surfaces:
+    for prior, est in zip(surfaces, estimates, strict=True):
         sites = prior.sites
-        weight = _ESTIMATE_WEIGHT * ctx.weight_scale
-        callback = None if ctx.callback is None else (lambda run, i: ctx.callback(i, run))
-        est = estimate_surface(
-            ctx.frames,
-            ctx.camera,
-            ctx.model,
-            ctx.q0,
-            site=sites if len(sites) > 1 else sites[0],
-            family=prior.family,
-            direction=prior.direction,
-            constraints=fixed + known,
-            options=EstimateOptions(weight=weight, tracker=options),
-            callback=callback,
-        )
-        estimates.append(est)
         for r in est.rounds:  # one row per shared surface; "a+b" names its sites
             rounds.append(
                 {
@@ -390,10 +378,6 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
                     "criterion": est.criterion,
                 }
             )
-        if est.surface is not None:
-            known += tuple(c for s in sites for c in _as_constraints(s, est.surface, weight))
-            w_final = prior.weight * ctx.weight_scale
-            final += tuple(c for s in sites for c in _as_constraints(s, est.surface, w_final))
         std = ", ".join(
             f"{k} {1e3 * v:.2g} {'mrad' if k.startswith('tilt') else 'mm'}"
             for k, v in est.std.items()

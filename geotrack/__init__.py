@@ -22,6 +22,8 @@ from geotrack.estimate import (  # noqa: E402
     EstimateStatus,
     SurfaceEstimate,
     estimate_surface,
+    estimate_surfaces,
+    surface_constraints,
 )
 from geotrack.fitting import (  # noqa: E402
     DegenerateFitError,
@@ -84,6 +86,8 @@ __all__ = [
     "initial_pose",
     "InitialPose",
     "estimate_surface",
+    "estimate_surfaces",
+    "surface_constraints",
     "SurfaceEstimate",
     "EstimateOptions",
     "EstimateRound",

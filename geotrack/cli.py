@@ -12,7 +12,14 @@ through :class:`geotrack.Tracker` and writes, into DIR:
   reference and the other :class:`geotrack.FrameDiagnostics` fields;
 - ``overlay.mp4``: the frames with the model's outline and skeleton at the tracked pose
   (green OK, orange DEGRADED, red LOST), H.264 where available;
-- ``q0.json`` (the first pose used) and ``summary.json``.
+- ``q0.json`` (the first pose used) and ``summary.json``;
+- with ``--estimate PRIORS.json`` (section 3: surfaces known only by their family, e.g. "the
+  hand moves on a horizontal circle"): ``surfaces.json``, the estimated surfaces with their
+  status, method, standard deviations and runs, and ``constraints_estimated.json``, the
+  same surfaces in the ``--constraints`` format. The video is then tracked with them (at
+  the priors' weights), and each estimate reviews that track (:meth:`SurfaceEstimate.review`:
+  every frame DEGRADED where the image disputes the surface or the estimation stopped at
+  its budget). The estimation tracks the clip many times, so the clip is held in memory.
 
 The input file formats are in ``docs/own_data.md``. Everything is written into a temporary
 folder beside DIR that becomes DIR only when complete: an error or Ctrl-C leaves no
@@ -24,6 +31,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.metadata
+import itertools
 import logging
 import os
 import shutil
@@ -39,8 +47,10 @@ from geotrack import formats
 from geotrack.body_model import BodyModel
 from geotrack.camera import Camera
 from geotrack.errors import GeoTrackError
+from geotrack.estimate import EstimateOptions, estimate_surfaces, surface_constraints
 from geotrack.io import write_csv, write_json, write_qpos_csv, write_tum
 from geotrack.pose import initial_pose
+from geotrack.surfaces import locus_to_dict
 from geotrack.tracker import Tracker, TrackerOptions, track_result
 from geotrack.video import STATUS_COLORS, Overlay, VideoWriter, open_frames
 
@@ -80,6 +90,16 @@ def parser() -> argparse.ArgumentParser:
         "site leaves its locus); e.g. the --constraints file, to check a gradient-only run",
     )
     t.add_argument("--options", help="TrackerOptions JSON ({preset, field: value})")
+    t.add_argument(
+        "--estimate",
+        metavar="PRIORS",
+        help="section 3: surface priors JSON (list of {sites, family, direction, weight}); "
+        "the surfaces are estimated with the motion, then the video is tracked with them",
+    )
+    t.add_argument(
+        "--estimate-options",
+        help="EstimateOptions JSON ({field: value}, e.g. max_rounds; with --estimate)",
+    )
     t.add_argument(
         "--tracked-joints",
         help="comma-separated joints to estimate (default: all); the others stay at q0",
@@ -211,6 +231,19 @@ def run_track(args) -> tuple[Path, dict]:
     constraints = formats.load_constraints(args.constraints, model) if args.constraints else ()
     checks = formats.load_constraints(args.checks, model) if args.checks else ()
     options = formats.load_options(args.options) if args.options else TrackerOptions()
+    priors = formats.load_priors(args.estimate, model) if args.estimate else ()
+    if args.estimate_options and not priors:
+        raise GeoTrackError("--estimate-options needs --estimate PRIORS.json")
+    estimate_options = (
+        formats.load_estimate_options(args.estimate_options, options)
+        if args.estimate_options
+        else EstimateOptions(tracker=options)
+    )
+    both = sorted({c.site for c in constraints} & {x for p in priors for x in p.sites})
+    if both:
+        raise GeoTrackError(
+            f"site(s) {both} are in --constraints and in --estimate; give each site once"
+        )
     fps = args.fps or source.fps
     if fps is None:
         fps = 30.0
@@ -219,11 +252,32 @@ def run_track(args) -> tuple[Path, dict]:
         raise GeoTrackError(f"--fps must be > 0; got {fps}")
     if args.max_frames is not None and args.max_frames < 1:
         raise GeoTrackError(f"--max-frames must be >= 1; got {args.max_frames}")
+    undistort = camera.undistorter()
+    frames = (undistort(raw) for raw in source)
+    if args.max_frames is not None:
+        frames = itertools.islice(frames, args.max_frames)
+    total = source.n_frames
+    if args.max_frames is not None:
+        total = args.max_frames if total is None else min(total, args.max_frames)
     out, tmp = _out_dir(args)
     try:
+        review = None
+        estimated = None
+        if priors:
+            frames = _read_clip(frames, total, args)
+            estimates = _estimate_into(
+                tmp, args, model, undistort.camera, frames, q0, constraints, priors,
+                estimate_options,
+            )  # fmt: skip
+            constraints = constraints + surface_constraints(estimates, priors)
+            estimated = [_estimate_summary(p, e) for p, e in zip(priors, estimates, strict=True)]
+            review = _reviewer(estimates)
         summary = _track_into(
-            tmp, args, model, camera, source, q0, constraints, options, fps, checks
-        )
+            tmp, args, model, undistort.camera, frames, total, q0, constraints, options, fps,
+            checks, review,
+        )  # fmt: skip
+        if estimated is not None:
+            summary["estimate"] = estimated
         summary["q0_keypoint_residual_px"] = q0_residual
         write_json(tmp / "summary.json", summary)
         _replace_dir(tmp, out)
@@ -233,15 +287,99 @@ def run_track(args) -> tuple[Path, dict]:
     return out, summary
 
 
+def _read_clip(frames, total, args) -> np.ndarray:
+    """The (undistorted) clip in memory, for section 3's repeated runs."""
+    clip = list(
+        tqdm(frames, total=total, unit="frame", desc="read", disable=args.quiet, leave=False)
+    )
+    if not clip:
+        raise GeoTrackError(f"{args.video}: no frames could be read")
+    return np.stack(clip)
+
+
+def _estimate_into(
+    tmp: Path, args, model, pinhole, clip, q0, constraints, priors, options
+) -> tuple:
+    """Section 3 on the clip: every prior's surface estimated with the motion
+    (:func:`geotrack.estimate_surfaces`), written to ``surfaces.json`` and, as
+    constraints at the priors' weights, ``constraints_estimated.json``."""
+    with tqdm(total=len(clip), unit="frame", disable=args.quiet, leave=False) as bar:
+        current = [None]
+
+        def progress(prior, run, t):
+            if current[0] != (prior, run):
+                current[0] = (prior, run)
+                bar.reset()
+                bar.set_description(f"estimate {'+'.join(priors[prior].sites)}, run {run}")
+            bar.update(1)
+
+        estimates = estimate_surfaces(
+            clip, pinhole, model, q0, priors, constraints=constraints, options=options,
+            callback=progress,
+        )  # fmt: skip
+    write_json(
+        tmp / "surfaces.json",
+        [_estimate_summary(p, e, full=True) for p, e in zip(priors, estimates, strict=True)],
+    )
+    formats.save_constraints(
+        tmp / "constraints_estimated.json", surface_constraints(estimates, priors)
+    )
+    return estimates
+
+
+def _reviewer(estimates):
+    """The review of the track with the estimated surfaces: each estimate's in turn."""
+
+    def review(result):
+        for est in estimates:
+            if est.surface is not None:
+                result = est.review(result)
+        return result
+
+    return review
+
+
+def _estimate_summary(prior, est, full: bool = False) -> dict:
+    """One estimate for ``summary.json`` (and, ``full``, ``surfaces.json``)."""
+    d = {
+        "sites": list(prior.sites),
+        "family": prior.family,
+        "status": est.status.name,
+        "surface": None if est.surface is None else locus_to_dict(est.surface),
+    }
+    if full:
+        d.update(
+            direction=None if prior.direction is None else list(prior.direction),
+            weight=prior.weight,
+            method=est.method,
+            criterion=est.criterion,
+            message=est.message,
+            std={k: float(v) for k, v in est.std.items()},
+            runs=len(est.rounds) + (est.initial_track is not None),
+            chosen_run=est.best_round,
+        )
+    return d
+
+
 def _track_into(
-    tmp: Path, args, model, camera, source, q0, constraints, options, fps, checks=()
+    tmp: Path,
+    args,
+    model,
+    pinhole,
+    frames,
+    total,
+    q0,
+    constraints,
+    options,
+    fps,
+    checks=(),
+    review=None,
 ) -> dict:
-    undistort = camera.undistorter()
-    pinhole = undistort.camera
+    """Track ``frames`` (undistorted) into ``tmp``. With ``review`` (section 3's, a
+    TrackResult -> TrackResult), ``frames`` is the clip in memory: the overlay is drawn
+    after the review, so that its colours are the statuses written."""
     sites = list(dict.fromkeys(c.site for c in constraints))
-    total = source.n_frames
-    if args.max_frames is not None:
-        total = args.max_frames if total is None else min(total, args.max_frames)
+    live = review is None
     qs, diags = [], []
     with contextlib.ExitStack() as stack:
         tracker = stack.enter_context(
@@ -254,24 +392,23 @@ def _track_into(
         bar = stack.enter_context(
             tqdm(total=total, unit="frame", desc="track", disable=args.quiet, leave=False)
         )
-        for i, raw in enumerate(source):
-            if args.max_frames is not None and i >= args.max_frames:
-                break
-            frame = undistort(raw)
+        for i, frame in enumerate(frames):
             result = tracker.step(frame)
             qs.append(result.qpos)
             diags.append(result.diagnostics)
-            if writer is not None:
-                status = result.status.name
-                label = f"{i}  {status}"
-                writer.write(
-                    overlay.draw(frame, result.qpos, color=STATUS_COLORS[status], label=label)
-                )
+            if writer is not None and live:
+                _draw(writer, overlay, frame, i, result.qpos, result.status.name)
             bar.update(1)
-    if not qs:
-        raise GeoTrackError(f"{args.video}: no frames could be read")
-    qpos = np.stack(qs)
-    result = track_result(qpos, diags)
+        if not qs:
+            raise GeoTrackError(f"{args.video}: no frames could be read")
+        qpos = np.stack(qs)
+        result = track_result(qpos, diags)
+        if not live:
+            result = review(result)
+            diags = list(result.diagnostics)
+            if writer is not None:
+                for i, frame in enumerate(frames):
+                    _draw(writer, overlay, frame, i, qpos[i], diags[i].status.name)
     write_qpos_csv(tmp / "qpos.csv", model, qpos, fps)
     write_tum(tmp / "tum", model, qpos, fps, sites)
     write_csv(tmp / "diagnostics.csv", formats.diagnostics_frame(diags), float_format="%.6g")
@@ -285,6 +422,10 @@ def _track_into(
         "video_codec": None if writer is None else writer.codec_used,
         "geotrack_version": importlib.metadata.version("geotrack"),
     }
+
+
+def _draw(writer, overlay, frame, i, qpos, status: str) -> None:
+    writer.write(overlay.draw(frame, qpos, color=STATUS_COLORS[status], label=f"{i}  {status}"))
 
 
 def main(argv=None) -> int:

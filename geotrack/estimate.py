@@ -95,6 +95,8 @@ __all__ = [
     "METHODS",
     "CRITERIA",
     "estimate_surface",
+    "estimate_surfaces",
+    "surface_constraints",
     "photometric_criterion",
     "image_pull",
 ]
@@ -676,6 +678,84 @@ def estimate_surface(
         options=options,
         callback=callback,
     )
+
+
+def estimate_surfaces(
+    frames,
+    camera,
+    model,
+    q0,
+    priors,
+    *,
+    constraints: Sequence[SiteConstraint] = (),
+    options: EstimateOptions | None = None,
+    callback: Callable[[int, int, int], None] | None = None,
+) -> tuple[SurfaceEstimate, ...]:
+    """Section 3 for several surfaces: each prior estimated in turn by
+    :func:`estimate_surface`, with ``constraints`` and the surfaces estimated before it (at
+    the estimation weight, ``options.weight``) as known constraints.
+
+    Parameters
+    ----------
+    frames, camera, model, q0 : as for :func:`estimate_surface`
+    priors : sequence of :class:`geotrack.SurfacePrior`
+        What the user knows of each surface: its sites, family (one of :data:`FAMILIES`)
+        and any known direction. The priors' weights are for the track with the estimated
+        surfaces (:func:`surface_constraints`), not for the estimation.
+    constraints : sequence of SiteConstraint
+        Known constraints applied in every run (e.g. feet held as fixed points).
+    options : EstimateOptions, optional
+        As for :func:`estimate_surface`, the same for every surface.
+    callback : callable, optional
+        ``callback(prior_index, run, frame_index)`` after every tracked frame.
+
+    Returns
+    -------
+    tuple of SurfaceEstimate, one per prior, in order.
+    """
+    from geotrack.prior import SurfacePrior
+
+    priors = tuple(priors)
+    for i, p in enumerate(priors):
+        if not isinstance(p, SurfacePrior):
+            raise GeoTrackError(f"priors[{i}] must be a geotrack.SurfacePrior; got {p!r}")
+        if p.family not in FAMILIES:
+            raise GeoTrackError(
+                f"priors[{i}] has family {p.family!r}: section 3 estimates the families "
+                f"{', '.join(FAMILIES)}; give the others as constraints"
+            )
+    opt = EstimateOptions() if options is None else options
+    known = tuple(constraints)
+    estimates = []
+    for i, p in enumerate(priors):
+        cb = None if callback is None else (lambda run, t, i=i: callback(i, run, t))
+        est = estimate_surface(
+            frames,
+            camera,
+            model,
+            q0,
+            site=p.sites if len(p.sites) > 1 else p.sites[0],
+            family=p.family,
+            direction=p.direction,
+            constraints=known,
+            options=opt,
+            callback=cb,
+        )
+        estimates.append(est)
+        if est.surface is not None:
+            known += _constraints(est.surface, p.sites, opt.weight)
+    return tuple(estimates)
+
+
+def surface_constraints(estimates, priors, weight_scale: float = 1.0) -> tuple:
+    """The estimated surfaces as SiteConstraints at their priors' weights (times
+    ``weight_scale``), for the track a user keeps: a circle as its two surfaces, every
+    site of a prior on its surface; an estimate without a surface gives none."""
+    out: tuple = ()
+    for est, p in zip(estimates, priors, strict=True):
+        if est.surface is not None:
+            out += _constraints(est.surface, p.sites, p.weight * weight_scale)
+    return out
 
 
 def _estimate(

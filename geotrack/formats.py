@@ -19,6 +19,13 @@ The camera file is read by :meth:`geotrack.Camera.load`, the model by
     (default 1, relative to the pixel block of eq. 9).
 ``options.json``
     ``{"preset": "default" | "paper" | "legacy", <TrackerOptions field>: value, ...}``.
+``priors.json``
+    section 3, what is known of surfaces to estimate: a list of ``{"sites": [names] (or
+    "site": name), "family": "plane" | "sphere" | "cylinder" | "circle", "direction":
+    [x, y, z] (optional, a known direction, see :class:`geotrack.SurfacePrior`), "weight":
+    w (optional, default 1: the track with the estimated surfaces)}``.
+``estimate_options.json``
+    ``{<EstimateOptions field>: value, ...}`` except ``tracker`` (that is ``options.json``).
 ``keypoints.json``
     ``{"name": [u, v], ...}``: image positions, pixels of the video's first frame, of sites
     or bodies (a body's point is its frame origin, the joint centre).
@@ -35,7 +42,9 @@ import pandas as pd
 
 from geotrack.body_model import BodyModel
 from geotrack.errors import GeoTrackError
+from geotrack.estimate import FAMILIES, EstimateOptions
 from geotrack.io import joint_spec, json_numbers, read_json, write_json
+from geotrack.prior import SurfacePrior
 from geotrack.surfaces import (
     Curve,
     Cylinder,
@@ -56,6 +65,10 @@ __all__ = [
     "save_constraints",
     "load_options",
     "options_from_dict",
+    "load_priors",
+    "priors_from_list",
+    "load_estimate_options",
+    "estimate_options_from_dict",
     "load_keypoints",
     "keypoints_from_dict",
     "diagnostics_frame",
@@ -257,6 +270,94 @@ def options_from_dict(d, *, source: str = "options") -> TrackerOptions:
 def load_options(path) -> TrackerOptions:
     """Read an ``options.json`` file (module docstring)."""
     return options_from_dict(read_json(path, "options"), source=str(path))
+
+
+# -- section 3: priors and estimation options ------------------------------------------------
+def priors_from_list(items, model: BodyModel, *, source: str = "priors") -> tuple:
+    """Tuple of SurfacePrior from a list of dicts (module docstring), for the families
+    section 3 estimates; sites are checked against ``model``."""
+    if isinstance(items, dict):
+        items = [items]
+    if not isinstance(items, list) or not items:
+        raise GeoTrackError(
+            f'{source}: expected a list of surface priors [{{"sites": [...], "family": ...}}]; '
+            f"got {_short(items)}"
+        )
+    out = []
+    for i, d in enumerate(items):
+        where = f"{source}: item {i}"
+        if not isinstance(d, dict):
+            raise GeoTrackError(f"{where}: expected an object with 'sites' and 'family'")
+        d = dict(d)
+        if "site" in d and "sites" not in d:
+            d["sites"] = [d.pop("site")]
+        unknown = sorted(set(d) - {"sites", "family", "direction", "weight"})
+        if unknown:
+            raise GeoTrackError(
+                f"{where}: unknown key(s) {unknown}; a prior has 'sites' (or 'site'), "
+                "'family', 'direction' and 'weight'"
+            )
+        sites = d.get("sites")
+        sites = [sites] if isinstance(sites, str) else sites
+        if isinstance(sites, list):
+            missing = [x for x in sites if x not in model.site_names]
+            if missing:
+                raise GeoTrackError(
+                    f"{where}: unknown site(s) {missing}; the model's sites are {model.site_names}"
+                )
+        if d.get("family") in ("point", "contact"):
+            raise GeoTrackError(
+                f"{where}: family {d['family']!r} is not estimated; give fixed points in "
+                f"--constraints (type fixed_point), or use one of {', '.join(FAMILIES)}"
+            )
+        if "family" in d and d["family"] not in FAMILIES:
+            raise GeoTrackError(
+                f"{where}: 'family' must be one of {', '.join(FAMILIES)}; got {d['family']!r}"
+            )
+        if "direction" in d and d["direction"] is not None:
+            d["direction"] = tuple(json_numbers(d["direction"], where, "direction").reshape(-1))
+        weight = d.get("weight", 1.0)
+        if isinstance(weight, bool) or not isinstance(weight, int | float):
+            raise GeoTrackError(f"{where}: 'weight' must be a number > 0; got {weight!r}")
+        try:
+            out.append(SurfacePrior.from_dict({**d, "sites": sites}))
+        except GeoTrackError as err:
+            raise GeoTrackError(f"{where}: {err}") from None
+    taken = [s for p in out for s in p.sites]
+    twice = sorted({s for s in taken if taken.count(s) > 1})
+    if twice:
+        raise GeoTrackError(f"{source}: site(s) {twice} in more than one prior; give each once")
+    return tuple(out)
+
+
+def load_priors(path, model: BodyModel) -> tuple:
+    """Read a ``priors.json`` file (module docstring)."""
+    return priors_from_list(read_json(path, "priors"), model, source=str(path))
+
+
+def estimate_options_from_dict(d, tracker: TrackerOptions, *, source: str = "estimate options"):
+    """EstimateOptions from ``{field: value, ...}`` (every field but ``tracker``, which is
+    given)."""
+    if not isinstance(d, dict):
+        raise GeoTrackError(f"{source}: expected a JSON object of EstimateOptions fields")
+    names = [f.name for f in dataclasses.fields(EstimateOptions) if f.name != "tracker"]
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise GeoTrackError(
+            f"{source}: unknown option(s) {unknown}; EstimateOptions fields are {names} "
+            "(the tracker's options go in --options)"
+        )
+    try:
+        return EstimateOptions(**d, tracker=tracker)
+    except (GeoTrackError, TypeError, ValueError) as err:
+        raise GeoTrackError(f"{source}: {err}") from None
+
+
+def load_estimate_options(path, tracker: TrackerOptions):
+    """Read an ``estimate_options.json`` file (module docstring)."""
+    return estimate_options_from_dict(
+        read_json(path, "estimate options"), tracker, source=str(path)
+    )
 
 
 # -- keypoints -------------------------------------------------------------------------------

@@ -272,3 +272,146 @@ def test_checks_make_the_status_not_the_track(inputs, tmp_path):
     want = inputs["constraints"][0].surface.distance(tip)
     np.testing.assert_allclose(diag["check_distance_m"], want, atol=1e-9)
     assert diag["constraint_distance_m"].isna().all()
+
+
+def _without_constraints(inputs) -> list:
+    return [
+        a for a in inputs["args"] if a != "--constraints" and not a.endswith("constraints.json")
+    ]
+
+
+N_YAW = 20
+
+
+@pytest.fixture(scope="module")
+def yaw_clip(inputs, tmp_path_factory):
+    """The arm turning about its vertical shoulder axis alone: the tip runs on a horizontal
+    circle about the z axis, the door's case."""
+    d = tmp_path_factory.mktemp("yaw")
+    qpos = mesh_motion(N_YAW)
+    qpos[:, 1:] = qpos[0, 1:]
+    frames = render_clip(inputs["model"], inputs["camera"], qpos)
+    (d / "frames").mkdir()
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(d / "frames" / f"{i:04d}.png"), f[:, :, ::-1])
+    args = _without_constraints(inputs)
+    args[0] = str(d / "frames")
+    return {"dir": d, "frames": frames, "qpos": qpos, "args": args}
+
+
+@pytest.fixture(scope="module")
+def estimated(yaw_clip):
+    """--estimate with what a user knows of the tip (it runs on a horizontal circle), no
+    --constraints; --estimate-options with a smaller budget."""
+    d = yaw_clip["dir"]
+    prior = [{"site": "tip", "family": "circle", "direction": [0, 0, 1]}]
+    (d / "priors.json").write_text(json.dumps(prior))
+    (d / "estimate_options.json").write_text(json.dumps({"max_rounds": 20}))
+    out = d / "out"
+    argv = [
+        "track",
+        *yaw_clip["args"],
+        "--estimate",
+        str(d / "priors.json"),
+        "--estimate-options",
+        str(d / "estimate_options.json"),
+        "--out",
+        str(out),
+    ]
+    assert cli.main(argv) == 0
+    return out
+
+
+def test_estimate_tracks_like_the_python_api(estimated, inputs, yaw_clip):
+    # the same estimate, the same final track, the same reviewed statuses as the API's
+    model, _ = _api_track(inputs)
+    options = geotrack.TrackerOptions(pyramid_levels=2)
+    priors = (geotrack.SurfacePrior(("tip",), "circle", (0, 0, 1)),)
+    frames, q0 = yaw_clip["frames"], yaw_clip["qpos"][0]
+    (est,) = geotrack.estimate_surfaces(
+        frames, inputs["camera"], model, q0, priors,
+        options=geotrack.EstimateOptions(max_rounds=20, tracker=options),
+    )  # fmt: skip
+    cons = geotrack.surface_constraints((est,), priors)
+    api = est.review(
+        geotrack.track(frames, inputs["camera"], model, q0, constraints=cons, options=options)
+    )
+    cli_q = pd.read_csv(estimated / "qpos.csv").to_numpy()[:, 2:]
+    np.testing.assert_allclose(cli_q, api.qpos, atol=1e-9)
+    diag = pd.read_csv(estimated / "diagnostics.csv")
+    assert list(diag["status"]) == [d.status.name for d in api.diagnostics]
+    (surface,) = json.loads((estimated / "surfaces.json").read_text())
+    assert surface["sites"] == ["tip"] and surface["family"] == "circle"
+    assert surface["direction"] == [0.0, 0.0, 1.0]
+    assert surface["status"] == est.status.name and surface["method"] == est.method
+    assert surface["runs"] == len(est.rounds) + 1 and surface["chosen_run"] == est.best_round
+    cylinder = surface["surface"]["a"]
+    np.testing.assert_allclose(cylinder["radius"], est.surface.a.radius, atol=1e-12)
+    loaded = formats.load_constraints(estimated / "constraints_estimated.json", model)
+    assert [(c.site, type(c.surface).__name__, c.weight) for c in loaded] == [
+        ("tip", "Cylinder", 1.0),
+        ("tip", "Plane", 1.0),
+    ]
+    np.testing.assert_allclose(loaded[0].surface.point, cons[0].surface.point, atol=1e-12)
+    summary = json.loads((estimated / "summary.json").read_text())
+    assert summary["estimate"][0]["status"] == est.status.name
+    assert summary["status"] == api.status.name
+    assert {"overlay.mp4", "surfaces.json", "constraints_estimated.json"} <= {
+        p.name for p in estimated.iterdir()
+    }
+
+
+def test_estimate_finds_the_tips_circle(estimated, inputs, yaw_clip):
+    # the circle's axis is the shoulder's z axis, its radius the tip's reach from it
+    model = inputs["model"]
+    tip = model.site_positions(yaw_clip["qpos"][0], ["tip"])[0]
+    (surface,) = json.loads((estimated / "surfaces.json").read_text())
+    cylinder, plane = surface["surface"]["a"], surface["surface"]["b"]
+    axis_off = np.linalg.norm(np.array(cylinder["point"])[:2])  # the axis is vertical
+    radius_off = abs(cylinder["radius"] - np.linalg.norm(tip[:2]))
+    height_off = abs(plane["offset"] - tip[2])
+    summary = json.loads((estimated / "summary.json").read_text())
+    tracked, _ = _api_track(inputs)
+    q = pd.read_csv(estimated / "qpos.csv").to_numpy()[:, 2:]
+    tips = np.array([tracked.site_positions(qi, ["tip"])[0] for qi in q])
+    true = np.array([model.site_positions(qi, ["tip"])[0] for qi in yaw_clip["qpos"]])
+    tip_err = np.linalg.norm(tips - true, axis=1)
+    print(
+        f"circle: axis {1e3 * axis_off:.2f} mm, radius {1e3 * radius_off:.2f} mm, height "
+        f"{1e3 * height_off:.4f} mm off; {surface['status']}, {surface['runs']} runs; "
+        f"{summary['frame_status']}; tip {1e3 * tip_err.mean():.3f} mean, "
+        f"{1e3 * tip_err.max():.3f} max mm"
+    )
+    # Measured (this clip: 20 frames at 160x120, 5.8 mm per pixel at the tip, a 14° arc):
+    # axis 24.3 mm and radius 23.8 mm off, converged in 15 runs; the frame-0 anchor makes
+    # the height exact. The tip 2.44 mm off on average (3.75 at most), every frame OK;
+    # with the true circle 2.35 mm, gradient-only 4.12 mm. Bars: those with a ~40 % margin.
+    assert axis_off < 0.035 and radius_off < 0.035 and height_off < 1e-6
+    assert tip_err.mean() < 0.0035
+
+
+@pytest.mark.parametrize(
+    ("priors", "extra", "match"),
+    [
+        ([{"site": "elbow", "family": "sphere"}], [], "priors.json: item 0: unknown site"),
+        ([{"site": "tip", "family": "point"}], [], "family 'point' is not estimated"),
+        ([{"site": "tip", "family": "torus"}], [], "'family' must be one of plane"),
+        ([{"site": "tip", "family": "sphere", "radius": 0.2}], [], "unknown key"),
+        ([{"site": "tip", "family": "plane", "direction": [0, 0]}], [], "direction"),
+        ([{"site": "tip", "family": "sphere"}], ["--constraints", "C"], "give each site once"),
+        (None, ["--estimate-options", "E"], "--estimate-options needs --estimate"),
+    ],
+)
+def test_estimate_errors_are_one_line(inputs, tmp_path, capsys, priors, extra, match):
+    args = _without_constraints(inputs)
+    if priors is not None:
+        (tmp_path / "priors.json").write_text(json.dumps(priors))
+        args += ["--estimate", str(tmp_path / "priors.json")]
+    (tmp_path / "est.json").write_text("{}")
+    names = {"C": str(inputs["dir"] / "constraints.json"), "E": str(tmp_path / "est.json")}
+    args += [names.get(a, a) for a in extra]
+    code, err = _run_fails(capsys, ["track", *args, "--out", str(tmp_path / "out")])
+    assert code == 1
+    assert err.startswith("geotrack: error: ") and "\n" not in err
+    assert __import__("re").search(match, err), err
+    assert not (tmp_path / "out").exists()
