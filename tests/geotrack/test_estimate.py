@@ -844,3 +844,33 @@ def test_the_turn_scan_turns_the_start_about_the_known_first_site():
         assert abs(s.signed_distance(q[None])[0]) < 1e-12 and s.radius == 0.5
     plane = _turned(Plane.through(p0, [0, 0, 1]), p0, np.array([1.0, 0, 0]), 0.1)
     assert abs(plane.signed_distance(p0[None])[0]) < 1e-12
+
+
+@pytest.mark.parametrize(
+    ("prior", "match"),
+    [
+        (geotrack.SurfacePrior(("tip",), "point"), "section 3 estimates the families"),
+        (("tip", "sphere"), "must be a geotrack.SurfacePrior"),
+    ],
+)
+def test_estimate_surfaces_refuses_what_it_cannot_estimate(prior, match):
+    # checked before any tracking: no frames, camera or model are needed
+    with pytest.raises(GeoTrackError, match=match):
+        geotrack.estimate_surfaces(None, None, None, None, [prior])
+
+
+def test_surface_constraints_hold_a_circle_as_its_two_surfaces_at_the_priors_weight():
+    circle = Curve(Cylinder([0, 0, 0], [0, 0, 1], 0.5), Plane([0, 0, 1], 1.0))
+    est = SimpleNamespace(surface=circle)
+    none = SimpleNamespace(surface=None)
+    priors = (
+        geotrack.SurfacePrior(("a", "b"), "circle", (0, 0, 1), weight=2.0),
+        geotrack.SurfacePrior(("c",), "plane"),
+    )
+    cons = geotrack.surface_constraints((est, none), priors, weight_scale=0.5)
+    assert [(c.site, type(c.surface).__name__, c.weight) for c in cons] == [
+        ("a", "Cylinder", 1.0),
+        ("a", "Plane", 1.0),
+        ("b", "Cylinder", 1.0),
+        ("b", "Plane", 1.0),
+    ]
