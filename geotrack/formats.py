@@ -202,16 +202,18 @@ def _param(value, where: str, key: str):
     return json_numbers(value, where, key) if isinstance(value, list) else float(value)
 
 
+def _objects(items, source: str, what: str):
+    """``enumerate(items)`` of a JSON list; anything else is an error naming ``what``."""
+    if not isinstance(items, list):
+        raise GeoTrackError(f"{source}: expected a list of {what}; got {_short(items)}")
+    return enumerate(items)
+
+
 def constraints_from_list(items, model: BodyModel, *, source: str = "constraints"):
     """Tuple of SiteConstraint from a list of dicts (module docstring); sites are checked
     against ``model``."""
-    if not isinstance(items, list):
-        raise GeoTrackError(
-            f'{source}: expected a list of constraints [{{"site": ..., "type": ..., ...}}]; '
-            f"got {_short(items)}"
-        )
     out = []
-    for i, d in enumerate(items):
+    for i, d in _objects(items, source, 'constraints [{"site": ..., "type": ..., ...}]'):
         where = f"{source}: item {i}"
         if not isinstance(d, dict) or "site" not in d:
             raise GeoTrackError(f"{where}: expected an object with 'site' and 'type'")
@@ -278,13 +280,10 @@ def priors_from_list(items, model: BodyModel, *, source: str = "priors") -> tupl
     section 3 estimates; sites are checked against ``model``."""
     if isinstance(items, dict):
         items = [items]
-    if not isinstance(items, list) or not items:
-        raise GeoTrackError(
-            f'{source}: expected a list of surface priors [{{"sites": [...], "family": ...}}]; '
-            f"got {_short(items)}"
-        )
+    if items == []:
+        raise GeoTrackError(f"{source}: the list of surface priors is empty; give at least one")
     out = []
-    for i, d in enumerate(items):
+    for i, d in _objects(items, source, 'surface priors [{"sites": [...], "family": ...}]'):
         where = f"{source}: item {i}"
         if not isinstance(d, dict):
             raise GeoTrackError(f"{where}: expected an object with 'sites' and 'family'")

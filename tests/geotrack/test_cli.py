@@ -400,6 +400,8 @@ def test_estimate_finds_the_tips_circle(estimated, inputs, yaw_clip):
         ([{"site": "tip", "family": "plane", "direction": [0, 0]}], [], "direction"),
         ([{"site": "tip", "family": "sphere"}], ["--constraints", "C"], "give each site once"),
         (None, ["--estimate-options", "E"], "--estimate-options needs --estimate"),
+        ([], [], "the list of surface priors is empty"),
+        ("circle", [], "expected a list of surface priors"),
     ],
 )
 def test_estimate_errors_are_one_line(inputs, tmp_path, capsys, priors, extra, match):
