@@ -346,8 +346,9 @@ def estimate_options_from_dict(d, tracker: TrackerOptions, *, source: str = "est
             f"{source}: unknown option(s) {unknown}; EstimateOptions fields are {names} "
             "(the tracker's options go in --options)"
         )
+    values = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}  # scan, turn_deg
     try:
-        return EstimateOptions(**d, tracker=tracker)
+        return EstimateOptions(**values, tracker=tracker)
     except (GeoTrackError, TypeError, ValueError) as err:
         raise GeoTrackError(f"{source}: {err}") from None
 

@@ -178,3 +178,11 @@ def test_malformed_json_names_line_and_column(tmp_path, free_body):
     path = tmp_path / "q0.json"
     path.write_text('{"qpos": [1, 2,\n ]}')
     _fails("not valid JSON .* line 2", lambda p: formats.load_q0(p, free_body), path)
+
+
+def test_estimate_options_take_json_lists_and_name_unknown_fields():
+    tracker = geotrack.TrackerOptions(pyramid_levels=2)
+    opt = formats.estimate_options_from_dict({"max_rounds": 7, "scan": [0.8, 1.25]}, tracker)
+    assert opt.max_rounds == 7 and opt.scan == (0.8, 1.25) and opt.tracker is tracker
+    with pytest.raises(GeoTrackError, match=r"unknown option\(s\) \['tracker'\].*--options"):
+        formats.estimate_options_from_dict({"tracker": {}}, tracker)
