@@ -4,7 +4,8 @@ the command line alone, then compared with the truth.
 Three steps (``all`` runs them in turn)::
 
     python examples/own_video.py write --out DIR     # DIR/clip.mp4, body.xml, camera.json,
-                                                     # q0.json, constraints.json, truth
+                                                     # q0.json, constraints.json, priors.json,
+                                                     # truth
     geotrack track DIR/clip.mp4 --model DIR/body.xml --camera DIR/camera.json \\
         --q0 DIR/q0.json --constraints DIR/constraints.json \\
         --tracked-joints <DIR/tracked_joints.txt> --out DIR/out
@@ -15,7 +16,10 @@ The clip is the door scene of ``sim_scenes`` (a person pulling a door open by it
 the hand's grip site runs on the circle of the knob: a cylinder and a plane). The video is
 H.264 at ``--crf`` (lossy: the comparison measures what the compression costs); the truth
 (``truth.json`` says how to render the clip again from the render cache) is for the
-comparison only — the command line never reads it.
+comparison only — the command line never reads it. ``priors.json`` is what a user knows
+without measuring the hinge (the grip runs on a horizontal circle): ``--estimate
+DIR/priors.json`` in place of ``--constraints`` estimates the circle with the motion
+(section 3; docs/own_data.md).
 """
 
 from __future__ import annotations
@@ -53,6 +57,8 @@ def write(
     model = geotrack.BodyModel.from_file(out / "body.xml", tracked_joints=seq.tracked_joints)
     formats.save_q0(out / "q0.json", model, seq.qpos[0])
     formats.save_constraints(out / "constraints.json", seq.constraints)
+    estimable = [p.to_dict() for p in seq.prior if p.family in geotrack.estimate.FAMILIES]
+    write_json(out / "priors.json", estimable)  # for --estimate instead of --constraints
     write_text(out / "tracked_joints.txt", ",".join(seq.tracked_joints) + "\n")
     # how to render the clip again (cached): its truth and lossless frames, for compare only
     clip = {"name": "door", "n_frames": frames, "width": width, "height": height, "seed": seed}
@@ -131,6 +137,10 @@ def main(argv=None) -> int:
             crf=args.crf,
         )
         print("wrote", args.out, "\ntrack it with:\n  " + shlex.join(cmd))
+        i = cmd.index("--constraints")
+        est = [*cmd[:i], "--estimate", str(args.out / "priors.json"), *cmd[i + 2 :]]
+        est[est.index("--out") + 1] = str(args.out / "out_estimated")
+        print("or estimate the circle with the motion (section 3):\n  " + shlex.join(est))
     if args.step == "all":
         done = subprocess.run(command(args.out), check=False)
         if done.returncode != 0:

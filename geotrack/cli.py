@@ -317,6 +317,12 @@ def _estimate_into(
             clip, pinhole, model, q0, priors, constraints=constraints, options=options,
             callback=progress,
         )  # fmt: skip
+    for prior, est in zip(priors, estimates, strict=True):
+        if est.surface is None:  # tracking on without it would not be what was asked
+            raise GeoTrackError(
+                f"{args.estimate}: no {prior.family} for {list(prior.sites)}: {est.message}; "
+                "track a clip in which the sites move more, or give the surface in --constraints"
+            )
     write_json(
         tmp / "surfaces.json",
         [_estimate_summary(p, e, full=True) for p, e in zip(priors, estimates, strict=True)],

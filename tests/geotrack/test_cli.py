@@ -390,6 +390,18 @@ def test_estimate_finds_the_tips_circle(estimated, inputs, yaw_clip):
     assert tip_err.mean() < 0.0035
 
 
+def test_estimate_without_a_surface_is_an_error(yaw_clip, tmp_path, capsys):
+    # two frames do not determine a circle: nothing is tracked without it, nothing written
+    (tmp_path / "priors.json").write_text(json.dumps([{"site": "tip", "family": "circle"}]))
+    argv = [*yaw_clip["args"], "--estimate", str(tmp_path / "priors.json"), "--max-frames", "2"]
+    code, err = _run_fails(capsys, ["track", *argv, "--out", str(tmp_path / "out")])
+    assert code == 1 and "\n" not in err
+    assert (
+        "priors.json: no circle for ['tip']" in err and "give the surface in --constraints" in err
+    )
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize(
     ("priors", "extra", "match"),
     [
