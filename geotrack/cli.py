@@ -460,5 +460,8 @@ def main(argv=None) -> int:
     if not args.quiet:
         s = out[1]
         counts = ", ".join(f"{k} {v}" for k, v in s["frame_status"].items())
+        for e in s.get("estimate", ()):
+            print(f"geotrack: estimated the {e['family']} of {'+'.join(e['sites'])}: "
+                  f"{e['status']} (surfaces.json)", file=sys.stderr)  # fmt: skip
         print(f"geotrack: tracked {s['frames']} frames ({counts}) -> {out[0]}", file=sys.stderr)
     return 0

@@ -390,6 +390,33 @@ def test_estimate_finds_the_tips_circle(estimated, inputs, yaw_clip):
     assert tip_err.mean() < 0.0035
 
 
+def test_ctrl_c_while_estimating_leaves_nothing_behind(yaw_clip, tmp_path, capsys, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "estimate_surfaces", interrupted)
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "priors.json").write_text(json.dumps([{"site": "tip", "family": "circle"}]))
+    out = tmp_path / "out"
+    argv = ["track", *yaw_clip["args"], "--estimate", str(tmp_path / "in" / "priors.json")]
+    code, err = _run_fails(capsys, [*argv, "--out", str(out)])
+    assert code == 130 and err == f"geotrack: interrupted; nothing was written to {out}"
+    assert [p.name for p in tmp_path.iterdir()] == ["in"]  # nor its temporary folder
+
+
+def test_the_estimate_is_reported_on_the_last_lines(yaw_clip, tmp_path, capsys):
+    prior = [{"site": "tip", "family": "circle", "direction": [0, 0, 1]}]
+    (tmp_path / "priors.json").write_text(json.dumps(prior))
+    (tmp_path / "est.json").write_text(json.dumps({"max_rounds": 2}))
+    args = [a for a in yaw_clip["args"] if a != "--quiet"]
+    argv = [*args, "--estimate", str(tmp_path / "priors.json"), "--no-video"]
+    argv += ["--estimate-options", str(tmp_path / "est.json")]
+    code, err = _run_fails(capsys, ["track", *argv, "--out", str(tmp_path / "out")])
+    lines = err.splitlines()
+    assert code == 0 and lines[-1].startswith(f"geotrack: tracked {N_YAW} frames"), err
+    assert lines[-2] == "geotrack: estimated the circle of tip: MAX_ROUNDS (surfaces.json)", err
+
+
 def test_estimate_without_a_surface_is_an_error(yaw_clip, tmp_path, capsys):
     # two frames do not determine a circle: nothing is tracked without it, nothing written
     (tmp_path / "priors.json").write_text(json.dumps([{"site": "tip", "family": "circle"}]))
