@@ -333,11 +333,10 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
     The method's result is one more track with every estimated surface at the prior's
     weight (the user's trust in the fact, as the scene's constraints carry for
     "constrained"), so that with the scenes' equal weights the two methods differ only in
-    the surfaces. The note names the method
-    and criterion and the surface parameters' standard deviations. The final track is
-    reviewed by each estimate (:meth:`geotrack.SurfaceEstimate.review`): where the image
-    disputes an estimated surface, every frame is DEGRADED. The time per frame is the
-    total over all runs / T.
+    the surfaces. The note names the method and criterion and the surface parameters'
+    standard deviations. The final track is reviewed by each estimate
+    (:meth:`geotrack.SurfaceEstimate.review`): where the image disputes an estimated
+    surface, every frame is DEGRADED. The time per frame is the total over all runs / T.
     """
     fixed = tuple(c for p in ctx.prior if p.family == "point" for c in _fixed_at_start(ctx, p))
     contacts = contact_options(ctx)

@@ -361,7 +361,7 @@ def _estimate_summary(prior, est, full: bool = False) -> dict:
             criterion=est.criterion,
             message=est.message,
             std={k: float(v) for k, v in est.std.items()},
-            runs=len(est.rounds) + (est.initial_track is not None),
+            runs=est.n_runs,
             chosen_run=est.best_round,
         )
     return d

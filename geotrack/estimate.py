@@ -442,6 +442,11 @@ class SurfaceEstimate:
         return track_result(track.qpos, diags)
 
     @property
+    def n_runs(self) -> int:
+        """Tracking runs the estimation made: the rounds, and the start run if there was one."""
+        return len(self.rounds) + (self.initial_track is not None)
+
+    @property
     def distances(self) -> np.ndarray:
         """Mean trajectory-to-surface distance of each round, shape (n_rounds,), metres."""
         return np.array([r.mean_distance_m for r in self.rounds])
@@ -872,7 +877,7 @@ def _log_returned(est: SurfaceEstimate) -> None:
     _log.info(
         "estimate_surface: %s after %d runs; the returned run (%d): %d of %d frames not OK%s",
         est.status.name,
-        len(est.rounds) + (est.initial_track is not None),
+        est.n_runs,
         est.best_round,
         len(bad),
         len(diags),

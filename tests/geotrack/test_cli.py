@@ -112,11 +112,16 @@ def test_the_overlay_video_has_one_frame_per_input_frame(tracked):
     assert int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) == 160
 
 
-def _api_track(inputs, constraints=()):
-    """The inputs' model (the command line's --tracked-joints) and its track by the API."""
-    model = geotrack.BodyModel.from_file(
+def _tracked_model(inputs):
+    """The inputs' model with the command line's --tracked-joints."""
+    return geotrack.BodyModel.from_file(
         inputs["dir"] / "model" / "arm.xml", tracked_joints=["shoulder_yaw", "shoulder_pitch"]
     )
+
+
+def _api_track(inputs, constraints=()):
+    """The inputs' model (the command line's --tracked-joints) and its track by the API."""
+    model = _tracked_model(inputs)
     api = geotrack.track(
         inputs["frames"],
         inputs["camera"],
@@ -324,7 +329,7 @@ def estimated(yaw_clip):
 
 def test_estimate_tracks_like_the_python_api(estimated, inputs, yaw_clip):
     # the same estimate, the same final track, the same reviewed statuses as the API's
-    model, _ = _api_track(inputs)
+    model = _tracked_model(inputs)
     options = geotrack.TrackerOptions(pyramid_levels=2)
     priors = (geotrack.SurfacePrior(("tip",), "circle", (0, 0, 1)),)
     frames, q0 = yaw_clip["frames"], yaw_clip["qpos"][0]
@@ -344,7 +349,10 @@ def test_estimate_tracks_like_the_python_api(estimated, inputs, yaw_clip):
     assert surface["sites"] == ["tip"] and surface["family"] == "circle"
     assert surface["direction"] == [0.0, 0.0, 1.0]
     assert surface["status"] == est.status.name and surface["method"] == est.method
-    assert surface["runs"] == len(est.rounds) + 1 and surface["chosen_run"] == est.best_round
+    assert (
+        surface["runs"] == est.n_runs == len(est.rounds) + 1
+        and surface["chosen_run"] == est.best_round
+    )
     cylinder = surface["surface"]["a"]
     np.testing.assert_allclose(cylinder["radius"], est.surface.a.radius, atol=1e-12)
     loaded = formats.load_constraints(estimated / "constraints_estimated.json", model)
@@ -371,7 +379,7 @@ def test_estimate_finds_the_tips_circle(estimated, inputs, yaw_clip):
     radius_off = abs(cylinder["radius"] - np.linalg.norm(tip[:2]))
     height_off = abs(plane["offset"] - tip[2])
     summary = json.loads((estimated / "summary.json").read_text())
-    tracked, _ = _api_track(inputs)
+    tracked = _tracked_model(inputs)
     q = pd.read_csv(estimated / "qpos.csv").to_numpy()[:, 2:]
     tips = np.array([tracked.site_positions(qi, ["tip"])[0] for qi in q])
     true = np.array([model.site_positions(qi, ["tip"])[0] for qi in yaw_clip["qpos"]])
