@@ -238,6 +238,9 @@ class TrackerOptions:
         66 % of its frames within 5 mm and 0.5 % of the door's. No bound separates the two on
         the ski (README, "The bound of weakly_determined, swept"). Set it to the accuracy
         your application needs.
+    anchor_rotation_deg : float
+        ``FrameDiagnostics.anchor_ncc`` compares a body with the first frame while it is
+        within this angle of its first-frame orientation.
     """
 
     iterations: int = 5
@@ -276,6 +279,7 @@ class TrackerOptions:
     check_tolerance_m: float = 0.005
     max_sensitivity_m: float = 0.005
     max_site_sensitivity_m: float = 0.005
+    anchor_rotation_deg: float = 30.0
 
     def __post_init__(self):
         positive_int = ("iterations", "pyramid_levels", "point_stride", "max_points")
@@ -487,6 +491,12 @@ class FrameDiagnostics:
         1/√(points), where the bound ``sensitivity_m`` does not; evidence only, no issue
         reads it
     site_deviation_m : float, the same for the constrained sites (largest), metres
+    anchor_ncc : float, the correlation of the first frame's template with the image at the
+        final pose, point-weighted over the bodies within ``anchor_rotation_deg`` of their
+        first-frame orientation whose first-frame points are visible (NaN: none). Unlike
+        ``ncc`` it does not follow the re-keyed reference, so a drift shows in it.
+        Evidence only, no issue reads it (docs/tracker.md, *The first frame as a drift
+        check*)
     contacts : tuple of str, sites held as contacts in this frame (automatic contacts,
         ``Tracker(contacts=...)``; empty without)
     unseen : tuple of str, joints with a coordinate of which the last solve's rows (image
@@ -519,6 +529,7 @@ class FrameDiagnostics:
     contacts: tuple = ()
     unseen: tuple = ()
     check_distance_m: float = float("nan")
+    anchor_ncc: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -756,6 +767,8 @@ class _View:
         self._grid = 1  # thinning grid (render pixels)
         self.erosion = opt.erosion_px  # render pixels (choose_resolution)
         self._view = None  # (qpos, render at qpos)
+        self.anchor: _Template | None = None  # the first frame's template, never re-keyed
+        self.anchor_rot = None
 
     def close(self) -> None:
         if self.renderer is not None:
@@ -1003,20 +1016,12 @@ class _View:
         n_used = int(ok.sum())
         rho = np.zeros(len(r))
         rho[ok] = _huber_weights(r[ok], opt.huber_k, opt.huber_min_sigma) if opt.robust else 1.0
-        # per-body normalised cross-correlation of reference and image (gain/offset free)
-        w = ok.astype(float)
-        sw = np.bincount(b, weights=w, minlength=nbody)
-        n = np.maximum(sw, 1e-30)
-        mt = np.bincount(b, weights=w * T, minlength=nbody) / n
-        me = np.bincount(b, weights=w * e, minlength=nbody) / n
-        dt, de = T - mt[b], e - me[b]
-        stt = np.bincount(b, weights=w * dt * dt, minlength=nbody)
-        see = np.bincount(b, weights=w * de * de, minlength=nbody)
-        ste = np.bincount(b, weights=w * dt * de, minlength=nbody)
-        # bodies with enough points and texture in their reference
-        valid = (sw >= 20) & (stt / n > 0.02**2)
-        ncc_b = np.where(valid, ste / np.sqrt(np.maximum(stt * see, 1e-30)), np.nan)
+        sw, valid, ncc_b = _body_ncc(T, e, b, ok, nbody)
+        anchor_sw, anchor_valid, anchor_ncc_b = self.anchor_evidence(stacks, q)
         return dict(
+            anchor_sw=anchor_sw,
+            anchor_valid=anchor_valid,
+            anchor_ncc_b=anchor_ncc_b,
             r=r,
             ok=ok,
             rho=rho,
@@ -1030,6 +1035,40 @@ class _View:
             mismatch=valid & (ncc_b < opt.degraded_ncc),
             sigma_r=_robust_scale(np.abs(r[ok]), opt.huber_min_sigma) if n_used else float("nan"),
         )
+
+    def anchor_evidence(self, stacks, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per body, the first frame's template against this frame at ``q`` (as
+        :func:`_body_ncc`), for the bodies within ``anchor_rotation_deg`` of their
+        first-frame orientation. Visibility comes from the last render (this frame's
+        prediction): no render of its own."""
+        a = self.anchor
+        xpos, xmat = self.body.body_poses(q)
+        near = _rotation_deg(xmat, self.anchor_rot) <= self.opt.anchor_rotation_deg
+        near[0] = False  # the world body
+        vis = self.visible(a, self._view[0]) & near[a.points.body]
+        pc = self.camera.to_camera(a.points.world(xpos, xmat))
+        uv = self.levels[0].project_camera(pc)
+        ok = vis & inside(uv, self.camera.width, self.camera.height) & (pc[:, 2] > 0)
+        e = sample(stacks[0], np.where(ok[:, None], uv, 0.0))[:, 0]
+        return _body_ncc(a.values[0], e, a.points.body, ok, self.body.model.nbody)
+
+
+def _body_ncc(T, e, b, ok, nbody):
+    """Per-body normalised cross-correlation of reference ``T`` and image ``e`` over the
+    points ``ok`` of body ``b`` (gain/offset free): (points per body, bodies with enough
+    points and texture in their reference, correlation or NaN)."""
+    w = ok.astype(float)
+    sw = np.bincount(b, weights=w, minlength=nbody)
+    n = np.maximum(sw, 1e-30)
+    mt = np.bincount(b, weights=w * T, minlength=nbody) / n
+    me = np.bincount(b, weights=w * e, minlength=nbody) / n
+    dt, de = T - mt[b], e - me[b]
+    stt = np.bincount(b, weights=w * dt * dt, minlength=nbody)
+    see = np.bincount(b, weights=w * de * de, minlength=nbody)
+    ste = np.bincount(b, weights=w * dt * de, minlength=nbody)
+    valid = (sw >= 20) & (stt / n > 0.02**2)
+    ncc_b = np.where(valid, ste / np.sqrt(np.maximum(stt * see, 1e-30)), np.nan)
+    return sw, valid, ncc_b
 
 
 @dataclass
@@ -1219,6 +1258,7 @@ class Tracker:
             ncc=fit["ncc"],
             ncc_min=fit["ncc_min"],
             ncc_min_body=fit["ncc_min_body"],
+            anchor_ncc=fit.get("anchor_ncc", float("nan")),
             inlier_fraction=fit["inliers"],
             visible_fraction=fit["n_used"] / max(self._n_first, 1),
             texture=fit["texture"] / self._texture_first,
@@ -1488,9 +1528,11 @@ class Tracker:
                 )
             grads.append(grad)
             view.template = tpl
+            view.anchor = tpl
             view.n_first = len(tpl.points)
             _, xmat = self.body.body_poses(q)
             view.key_rot[:] = xmat
+            view.anchor_rot = xmat.copy()
             view.prev_stacks = stacks[k]
         self._texture_first = float(np.mean(np.concatenate(grads)))
         self._n_first = sum(view.n_first for view in self.views)
@@ -1652,6 +1694,10 @@ class Tracker:
             ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
+        av = np.concatenate([p["anchor_valid"] for p in parts])
+        asw = np.concatenate([p["anchor_sw"] for p in parts])
+        anc = np.concatenate([p["anchor_ncc_b"] for p in parts])
+        anchor_ncc = float(np.sum(anc[av] * asw[av]) / np.sum(asw[av])) if av.any() else np.nan
         pull, pull_off, by_site = np.nan, np.nan, ()
         if self._now:
             weighted_r = [p["rho"] * p["r"] for p in parts]
@@ -1667,6 +1713,7 @@ class Tracker:
             ncc=ncc if n_used else 0.0,
             ncc_min=ncc_min,
             ncc_min_body=ncc_min_body,
+            anchor_ncc=anchor_ncc,
             mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,
             pull_off_px=pull_off,

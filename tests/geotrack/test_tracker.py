@@ -477,6 +477,36 @@ def test_a_frame_without_evidence_is_not_ok():
     assert frame_issues(diag(0.3, float("nan")), opt) == ("photometric",)
 
 
+def test_the_anchor_compares_with_the_first_frame_and_sees_a_wrong_pose(arm, arm_camera, arm_clip):
+    frames, truth = arm_clip
+    res = geotrack.track(frames, arm_camera, arm, truth[0])
+    anchor = np.array([d.anchor_ncc for d in res.diagnostics])
+    # pure albedo, tracked to ~2 mm: measured 0.9989-0.9998 on frames 1-19 (frame 0 has no
+    # evidence: NaN); bar 0.995
+    assert np.isnan(anchor[0]) and anchor[1:].min() > 0.995
+    near = geotrack.track(
+        frames, arm_camera, arm, truth[0], options=O(anchor_rotation_deg=1.0)
+    )  # every body turns more than 1° by frame 1: no comparison
+    assert all(np.isnan(d.anchor_ncc) for d in near.diagnostics)
+    np.testing.assert_array_equal(near.qpos, res.qpos)  # evidence only: the same track
+    # the first frame at a pose 0.02 / 0.1 rad off in shoulder yaw: measured per body
+    # (upper, lower, hand) 0.9985/0.9805/0.8551 and 0.9662/0.7018/-0.4242; at the pose 1.0
+    tracker = geotrack.Tracker(arm_camera, arm, truth[0])
+    tracker.step(frames[0])
+    view = tracker.views[0]
+    stacks = view.image_stacks(frames[0])
+
+    def anchor_at(dq):
+        q = truth[0] + np.array([dq, 0, 0, 0, 0])
+        view.render(q)
+        _, valid, ncc = view.anchor_evidence(stacks, q)
+        return ncc[valid]
+
+    assert np.allclose(anchor_at(0.0), 1.0)
+    assert anchor_at(0.02).min() < 0.9 and anchor_at(0.1).min() < 0.0
+    tracker.close()
+
+
 def test_rule_issues_are_the_issues_frame_issues_derives():
     # Every rule of frame_issues fires on this evidence (the worst of each kind); what it
     # returns beyond the solver's own events is RULE_ISSUES, and those are all in ISSUES.
