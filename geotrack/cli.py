@@ -19,7 +19,9 @@ through :class:`geotrack.Tracker` and writes, into DIR:
   same surfaces in the ``--constraints`` format. The video is then tracked with them (at
   the priors' weights), and each estimate reviews that track (:meth:`SurfaceEstimate.review`:
   every frame DEGRADED where the image disputes the surface or the estimation stopped at
-  its budget). The estimation tracks the clip many times, so the clip is held in memory.
+  its budget). The estimation tracks the clip many times, so the undistorted clip is read
+  once into a file in the output's temporary folder and mapped from there (disk, not
+  memory; the file is gone when the command ends).
 
 The input file formats are in ``docs/own_data.md``. Everything is written into a temporary
 folder beside DIR that becomes DIR only when complete: an error or Ctrl-C leaves no
@@ -264,7 +266,7 @@ def run_track(args) -> tuple[Path, dict]:
         review = None
         estimated = None
         if priors:
-            frames = _read_clip(frames, total, args)
+            frames = _read_clip(frames, total, args, tmp / _CLIP_FILE)
             estimates = _estimate_into(
                 tmp, args, model, undistort.camera, frames, q0, constraints, priors,
                 estimate_options,
@@ -280,6 +282,8 @@ def run_track(args) -> tuple[Path, dict]:
             summary["estimate"] = estimated
         summary["q0_keypoint_residual_px"] = q0_residual
         write_json(tmp / "summary.json", summary)
+        frames = None  # the mapped clip, if any, is closed before its file goes
+        (tmp / _CLIP_FILE).unlink(missing_ok=True)
         _replace_dir(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -287,14 +291,30 @@ def run_track(args) -> tuple[Path, dict]:
     return out, summary
 
 
-def _read_clip(frames, total, args) -> np.ndarray:
-    """The (undistorted) clip in memory, for section 3's repeated runs."""
-    clip = list(
-        tqdm(frames, total=total, unit="frame", desc="read", disable=args.quiet, leave=False)
-    )
-    if not clip:
+#: The clip section 3 tracks many times, in the output's temporary folder while it runs.
+_CLIP_FILE = "clip.u8"
+
+
+def _read_clip(frames, total, args, path: Path) -> np.ndarray:
+    """The (undistorted) clip for section 3's repeated runs: written to ``path`` frame by
+    frame and mapped from there read-only, so that a long clip takes disk, not memory."""
+    n, first = 0, None
+    with open(path, "wb") as f:
+        bar = tqdm(frames, total=total, unit="frame", desc="read", disable=args.quiet, leave=False)
+        for frame in bar:
+            frame = np.ascontiguousarray(frame)
+            if first is None:
+                first = frame
+            elif frame.shape != first.shape or frame.dtype != first.dtype:
+                raise GeoTrackError(
+                    f"{args.video}: frame {n} is {frame.shape} {frame.dtype}, the first "
+                    f"{first.shape} {first.dtype}; re-encode the video at one size"
+                )
+            f.write(frame.tobytes())
+            n += 1
+    if first is None:
         raise GeoTrackError(f"{args.video}: no frames could be read")
-    return np.stack(clip)
+    return np.memmap(path, dtype=first.dtype, mode="r", shape=(n, *first.shape))
 
 
 def _estimate_into(
@@ -382,7 +402,7 @@ def _track_into(
     review=None,
 ) -> dict:
     """Track ``frames`` (undistorted) into ``tmp``. With ``review`` (section 3's, a
-    TrackResult -> TrackResult), ``frames`` is the clip in memory: the overlay is drawn
+    TrackResult -> TrackResult), ``frames`` is the mapped clip: the overlay is drawn
     after the review, so that its colours are the statuses written."""
     sites = list(dict.fromkeys(c.site for c in constraints))
     live = review is None

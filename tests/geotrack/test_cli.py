@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -410,6 +411,30 @@ def test_ctrl_c_while_estimating_leaves_nothing_behind(yaw_clip, tmp_path, capsy
     code, err = _run_fails(capsys, [*argv, "--out", str(out)])
     assert code == 130 and err == f"geotrack: interrupted; nothing was written to {out}"
     assert [p.name for p in tmp_path.iterdir()] == ["in"]  # nor its temporary folder
+
+
+def test_the_estimation_tracks_a_clip_mapped_from_disk(
+    estimated, yaw_clip, tmp_path, capsys, monkeypatch
+):
+    # the clip is read once into a file in the output's temporary folder and mapped from
+    # there (a long video takes disk, not memory); the finished output has no copy of it
+    assert not (estimated / cli._CLIP_FILE).exists()
+    seen = {}
+
+    def estimate(clip, *args, **kwargs):
+        seen["clip"] = (type(clip), clip.shape, clip.dtype, Path(clip.filename).parent.name)
+        seen["same"] = np.array_equal(clip, yaw_clip["frames"])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "estimate_surfaces", estimate)
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "priors.json").write_text(json.dumps([{"site": "tip", "family": "circle"}]))
+    argv = ["track", *yaw_clip["args"], "--estimate", str(tmp_path / "in" / "priors.json")]
+    code, _ = _run_fails(capsys, [*argv, "--out", str(tmp_path / "out")])
+    kind, shape, dtype, folder = seen["clip"]
+    assert kind is np.memmap and shape == yaw_clip["frames"].shape and dtype == np.uint8
+    assert folder.startswith(".out.partial-") and seen["same"]
+    assert code == 130 and [p.name for p in tmp_path.iterdir()] == ["in"]  # file gone too
 
 
 def test_the_estimate_is_reported_on_the_last_lines(yaw_clip, tmp_path, capsys):
