@@ -146,6 +146,13 @@ def main(argv=None) -> int:
         if done.returncode != 0:
             return done.returncode
     if args.step in ("compare", "all"):
+        if not (args.out / "out" / "qpos.csv").is_file():
+            print(
+                f"own_video.py: {args.out / 'out'} has no track; run the --constraints "
+                "command 'write' printed (or the step 'all') first",
+                file=sys.stderr,
+            )
+            return 1
         print(json.dumps(compare(args.out), indent=2))
     return 0
 
