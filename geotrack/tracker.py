@@ -1697,7 +1697,7 @@ class Tracker:
         av = np.concatenate([p["anchor_valid"] for p in parts])
         asw = np.concatenate([p["anchor_sw"] for p in parts])
         anc = np.concatenate([p["anchor_ncc_b"] for p in parts])
-        anchor_ncc = float(np.sum(anc[av] * asw[av]) / np.sum(asw[av])) if av.any() else np.nan
+        anchor_ncc = float(np.sum(anc[av] * asw[av]) / np.sum(asw[av])) if av.any() else math.nan
         pull, pull_off, by_site = np.nan, np.nan, ()
         if self._now:
             weighted_r = [p["rho"] * p["r"] for p in parts]
