@@ -1040,7 +1040,7 @@ class _View:
         """Per body, the first frame's template against this frame at ``q`` (as
         :func:`_body_ncc`), for the bodies within ``anchor_rotation_deg`` of their
         first-frame orientation. Visibility comes from the last render (this frame's
-        prediction): no render of its own."""
+        prediction; the previous pose with ``reference=False``): no render of its own."""
         a = self.anchor
         xpos, xmat = self.body.body_poses(q)
         near = _rotation_deg(xmat, self.anchor_rot) <= self.opt.anchor_rotation_deg
