@@ -324,13 +324,18 @@ def _estimate_into(
     (:func:`geotrack.estimate_surfaces`), written to ``surfaces.json`` and, as
     constraints at the priors' weights, ``constraints_estimated.json``."""
     with tqdm(total=len(clip), unit="frame", disable=args.quiet, leave=False) as bar:
-        current = [None]
+        current = [None, -1]  # (prior, run, backward), the last frame index
 
         def progress(prior, run, t):
-            if current[0] != (prior, run):
-                current[0] = (prior, run)
+            # a step in both directions tracks the clip again backwards, under its run number
+            same = current[0] is not None and current[0][:2] == (prior, run)
+            key = (prior, run, same and (current[0][2] or t <= current[1]))
+            if current[0] != key:
+                current[0] = key
                 bar.reset()
-                bar.set_description(f"estimate {'+'.join(priors[prior].sites)}, run {run}")
+                back = " backwards" if key[2] else ""
+                bar.set_description(f"estimate {'+'.join(priors[prior].sites)}, run {run}{back}")
+            current[1] = t
             bar.update(1)
 
         estimates = estimate_surfaces(

@@ -193,6 +193,16 @@ class EstimateOptions:
         about both tangent directions for a sphere), chosen by the same rule (() : no
         turns). A start whose tangent at the first site is off sits in a valley the local
         steps follow away from the surface (docs/section3.md, "The turn scan").
+    refine_runs : int
+        joint: after the iteration ends, at most this many more steps whose Newton step is
+        the mean of two runs with the same surface: the clip tracked forward from ``q0``
+        and backward from that run's last pose (0: none). The tracker follows the motion
+        with a lag where the image sees the body poorly (depth), and the lag biases the
+        surface; tracked backwards the motion, and so the lag, changes sign, and the mean
+        cancels it to first order. Each step costs two runs. The returned run is one of
+        these steps' (their smallest Newton step, or their last at this budget); it is the
+        forward run, as every run the estimation returns. Door, dev seeds 0-9: see
+        docs/section3.md, "Both directions".
     photometric_tie : float
         Photometric residuals within this fraction of each other are equal (the image
         cannot tell them apart): the joint line search then takes the step its quadratic
@@ -225,6 +235,7 @@ class EstimateOptions:
     anchor: float = math.inf
     scan: tuple = (0.7, 0.85, 1.2, 1.4)
     turn_deg: tuple = (-8.0, -4.0, 4.0, 8.0)
+    refine_runs: int = 12
     photometric_tie: float = 5e-3
     loss: str = "soft_l1"
     f_scale: float = 0.01
@@ -248,6 +259,11 @@ class EstimateOptions:
         m = self.max_rounds
         if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 1:
             raise GeoTrackError(f"EstimateOptions.max_rounds must be an integer >= 1; got {m!r}")
+        m = self.refine_runs
+        if isinstance(m, bool) or not isinstance(m, int | np.integer) or m < 0:
+            raise GeoTrackError(
+                f"EstimateOptions.refine_runs must be an integer >= 0 (0: none); got {m!r}"
+            )
         if not (np.isfinite(self.rtol) and 0 <= self.rtol < 1):
             raise GeoTrackError(f"EstimateOptions.rtol must be in [0, 1); got {self.rtol!r}")
         scan = tuple(self.scan)
@@ -322,6 +338,9 @@ class EstimateRound:
         True for the alternation.
     pull_px : float
         :func:`image_pull` of the run, pixels.
+    both_directions : bool
+        joint: a step of the refinement (``EstimateOptions.refine_runs``): the Newton step
+        is the mean of this run's and a backward run's.
     """
 
     index: int
@@ -334,6 +353,7 @@ class EstimateRound:
     newton_step_m: float = float("nan")
     accepted: bool = True
     pull_px: float = float("nan")
+    both_directions: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -654,7 +674,9 @@ def estimate_surface(
         Method, criterion, weight, tracker options, budgets (default ``EstimateOptions()``).
     callback : callable, optional
         ``callback(run, frame_index)`` after every tracked frame; ``run`` is 0 for the
-        start run and k ≥ 1 for the k-th constrained run.
+        start run and k ≥ 1 for the k-th constrained run. A step in both directions
+        (``EstimateOptions.refine_runs``) tracks the clip forward, then backward under the
+        same ``run``, its frame indices counting down.
 
     Returns
     -------
@@ -812,6 +834,19 @@ def _estimate(
                 frames, camera, model, q0, constraints=cons, options=opt.tracker, callback=cb
             )
 
+    def run_back(index, surface, forward):
+        # the clip tracked backwards from the forward run's last pose, put in frame order
+        cons = extra + _constraints(surface, sites, opt.weight)
+        n = len(forward.qpos)
+        cb = None if callback is None else (lambda i: callback(index, n - 1 - i))
+        clips = [c[::-1] for c in frames] if isinstance(camera, list) else frames[::-1]
+        with quiet_status():
+            back = track_fn(
+                clips, camera, model, forward.qpos[-1], constraints=cons, options=opt.tracker,
+                callback=cb,
+            )  # fmt: skip
+        return _Reversed(np.asarray(back.qpos)[::-1], tuple(back.diagnostics)[::-1])
+
     initial_track = None
     if initial is not None:
         surface, fit_rms, source = _check_initial(initial, family), float("nan"), "initial"
@@ -845,7 +880,7 @@ def _estimate(
 
     context = _Context(frames, camera, model, q0, sites, family, d, opt)
     if opt.method == "joint":
-        rounds, status, message, terms_of = _joint(context, surface, run, round_of)
+        rounds, status, message, terms_of = _joint(context, surface, run, round_of, run_back)
     else:
         rounds, status, message = _alternate(context, surface, fit_rms, fit, run, round_of)
         terms_of = None
@@ -897,6 +932,8 @@ def _choose(rounds, opt: EstimateOptions, status=None) -> EstimateRound:
     joint method; the smallest distance for the alternation, which has none). Without
     Newton steps (the alternation) "newton" falls back to "photometric", and runs without
     diagnostics to the distance."""
+    if any(r.both_directions for r in rounds):  # the steps in both directions answer
+        rounds = [r for r in rounds if r.both_directions]
     used = _criterion_used(rounds, opt)
     if used == "newton":
         stepped = [r for r in rounds if np.isfinite(r.newton_step_m)]
@@ -982,8 +1019,17 @@ def _alternate(ctx: _Context, surface, fit_rms, fit, run, round_of):
 
 
 # -- the joint estimation -----------------------------------------------------------------
-def _terms_at(ctx: _Context, chart, x, result):
-    """The shared block of the joint problem at a constrained run (joint_estimate)."""
+@dataclass(frozen=True)
+class _Reversed:
+    """A backward run's poses and diagnostics in frame order (what joint_terms reads)."""
+
+    qpos: np.ndarray
+    diagnostics: tuple
+
+
+def _terms_at(ctx: _Context, chart, x, result, back=None):
+    """The shared block of the joint problem at a constrained run (joint_estimate), with
+    ``back`` (a backward run with the same surface, in frame order) averaged in."""
     from geotrack.joint_estimate import image_information, joint_terms
     from geotrack.tracker import FrameStatus
 
@@ -991,11 +1037,14 @@ def _terms_at(ctx: _Context, chart, x, result):
     several = isinstance(ctx.camera, list | tuple)
     frames = ctx.frames if several else np.asarray(ctx.frames)  # clips were checked
     info = image_information(frames, ctx.camera, ctx.model, result.qpos, topt)
+    more = ()
+    if back is not None:
+        more = ((back, image_information(frames, ctx.camera, ctx.model, back.qpos, topt)),)
     anchor = math.inf if math.isinf(opt.anchor) else opt.anchor * max(1, len(result.qpos) - 1)
     return joint_terms(
         chart, x, ctx.model, ctx.q0, result, ctx.sites, info, opt.weight,
         anchor=anchor, damping=topt.damping,
-        usable=lambda diag: diag.status is not FrameStatus.LOST,
+        usable=lambda diag: diag.status is not FrameStatus.LOST, more=more,
     )  # fmt: skip
 
 
@@ -1069,10 +1118,11 @@ def _image_prefers(cand: EstimateRound, best: EstimateRound, tie: float) -> bool
     return not (cand.pull_px >= best.pull_px)  # NaN on either side: the residual decides
 
 
-def _joint(ctx: _Context, surface, run, round_of):
-    """Gauss–Newton on the shared block with steps chosen by the image (joint_estimate),
-    after a scan of the start's curvature and of its turns about the first site
-    (``EstimateOptions.scan``, ``turn_deg``)."""
+def _joint(ctx: _Context, surface, run, round_of, run_back=None):
+    """Gauss–Newton on the shared block (joint_estimate), after a scan of the start's
+    curvature and of its turns about the first site (``EstimateOptions.scan``,
+    ``turn_deg``); then, with ``run_back`` (a backward run at a surface, from a forward
+    run's last pose), the steps in both directions (``refine_runs``)."""
     from geotrack.joint_estimate import anchor_projection, chart_for, solve_joint
 
     opt = ctx.options
@@ -1125,38 +1175,74 @@ def _joint(ctx: _Context, surface, run, round_of):
             result = run(len(rounds) + 1, s)
             rounds.append(round_of(len(rounds) + 1, s, result, float("nan")))
         t = _terms_at(ctx, chart, x, result)
-        terms[id(result)] = t
+        terms[id(result)] = (chart, t)
         return result, t
 
-    evals, why = solve_joint(
-        evaluate,
-        chart,
-        photometric_criterion,
-        extent_m=_extent(ctx, surface),
-        max_runs=max(1, opt.max_rounds - len(rounds) + (1 if known else 0)),
-        tol_m=opt.tol_m,
-        max_step_m=opt.max_step_m,
-        rtol=opt.rtol,
-        tie=opt.photometric_tie,
-        project=(lambda x: project_onto(chart, x)) if hard else None,
-        log=lambda m: _log.debug("estimate_surface: %s", m),
-        line_search=opt.line_search,
-        secant_max=opt.secant_max,
-    )
-    by_track = {id(ev.track): ev for ev in evals}
-    rounds = [
-        _replace_round(r, by_track[id(r.track)]) if id(r.track) in by_track else r for r in rounds
-    ]
-    status = EstimateStatus.MAX_ROUNDS if why.startswith("max_rounds") else EstimateStatus.CONVERGED
-    if status is EstimateStatus.MAX_ROUNDS:  # the scans count: say the option's budget
-        last = next(ev for ev in reversed(evals) if ev.accepted)  # solve_joint's current
-        why = (
-            f"max_rounds={opt.max_rounds} runs, Newton step {last.step * 1e3:.3g} mm; "
-            "raise max_rounds"
+    def iterate(evaluate, chart, surface, max_runs, budget):
+        nonlocal rounds
+        evals, why = solve_joint(
+            evaluate,
+            chart,
+            photometric_criterion,
+            extent_m=_extent(ctx, surface),
+            max_runs=max_runs,
+            tol_m=opt.tol_m,
+            max_step_m=opt.max_step_m,
+            rtol=opt.rtol,
+            tie=opt.photometric_tie,
+            project=(lambda x: project_onto(chart, x)) if hard else None,
+            log=lambda m: _log.debug("estimate_surface: %s", m),
+            line_search=opt.line_search,
+            secant_max=opt.secant_max,
         )
+        by_track = {id(ev.track): ev for ev in evals}
+        rounds = [
+            _replace_round(r, by_track[id(r.track)]) if id(r.track) in by_track else r
+            for r in rounds
+        ]
+        if not why.startswith("max_rounds"):
+            return EstimateStatus.CONVERGED, why
+        last = next(ev for ev in reversed(evals) if ev.accepted)  # solve_joint's current
+        return EstimateStatus.MAX_ROUNDS, f"{budget}, Newton step {last.step * 1e3:.3g} mm"
+
+    # the scans count: say the option's budget
+    status, why = iterate(
+        evaluate, chart, surface, max(1, opt.max_rounds - len(rounds) + (1 if known else 0)),
+        f"max_rounds={opt.max_rounds} runs",
+    )  # fmt: skip
+    if status is EstimateStatus.MAX_ROUNDS:
+        why += "; raise max_rounds"
+    settled = _choose(rounds, opt, status)
+    known_terms = terms.get(id(settled.track))
+    free = known_terms is None or known_terms[1].basis.shape[1] > 0
+    if opt.refine_runs and run_back is not None and free:
+        # from the surface the forward runs settled on, steps in both directions (none
+        # when frame 0's sites fix the surface: a plane through three of them)
+        start = settled.surface
+        both = chart_for(start, ctx.family, ctx.direction)
+        if hard:
+            start = both.surface(project_onto(both, np.zeros(both.k)))
+            both = chart_for(start, ctx.family, ctx.direction)
+
+        def evaluate_both(x):
+            s = both.surface(x)
+            index = len(rounds) + 1
+            result = run(index, s)
+            back = run_back(index, s, result)
+            rounds.append(round_of(index, s, result, float("nan"), both_directions=True))
+            t = _terms_at(ctx, both, x, result, back)
+            terms[id(result)] = (both, t)
+            return result, t
+
+        status, why = iterate(
+            evaluate_both, both, start, opt.refine_runs,
+            f"refine_runs={opt.refine_runs} steps in both directions",
+        )  # fmt: skip
+        if status is EstimateStatus.MAX_ROUNDS:
+            why += "; raise refine_runs"
 
     def terms_of(r):
-        return (chart, terms[id(r.track)]) if id(r.track) in terms else None
+        return terms.get(id(r.track))
 
     return rounds, status, why, terms_of
 
@@ -1164,7 +1250,7 @@ def _joint(ctx: _Context, surface, run, round_of):
 def _replace_round(r: EstimateRound, ev) -> EstimateRound:
     return EstimateRound(
         r.index, r.surface, r.mean_distance_m, r.max_distance_m, r.fit_rms_m, r.track,
-        r.photometric, ev.step, ev.accepted, r.pull_px,
+        r.photometric, ev.step, ev.accepted, r.pull_px, r.both_directions,
     )  # fmt: skip
 
 

@@ -367,38 +367,9 @@ def anchor_projection(E0: np.ndarray, e0: np.ndarray) -> tuple[np.ndarray, np.nd
     return d, vt[rank:].T
 
 
-def joint_terms(
-    chart: Chart,
-    x: np.ndarray,
-    model: BodyModel,
-    q0,
-    track,
-    sites,
-    information: np.ndarray,
-    weight: float,
-    *,
-    anchor: float,
-    damping: float,
-    usable: Callable | None = None,
-) -> JointTerms:
-    """Gradient, Schur complement and Newton step of the surface block at a track.
-
-    Parameters
-    ----------
-    chart, x : the surface ``chart.surface(x)`` the track was made with
-    model : BodyModel
-    q0 : ndarray of shape (nq,), the given first pose (its sites are the anchor)
-    track : TrackResult of a run with that surface at ``weight``
-    sites : sequence of str
-    information : ndarray of shape (T, n, n), from :func:`image_information`
-    weight : float, the constraint weight of the run
-    anchor : float
-        Weight of frame 0's rows relative to one frame's; ``inf``: frame 0's sites lie on
-        the surface exactly (the Newton step keeps them there).
-    damping : float, relative damping of the pose blocks (as the tracker's)
-    usable : callable(diagnostics) -> bool, optional; frames for which it is False are
-        left out (default: every frame)
-    """
+def _frame_sums(chart, x, model, track, sites, information, weight, damping, usable):
+    """One run's frame sums for :func:`joint_terms`: gradient, Schur complement, chi2,
+    rows and frames used, over frames 1.. (frame 0 is the anchor's)."""
     w2 = weight**2
     k = chart.k
     g = np.zeros(k)
@@ -431,6 +402,54 @@ def joint_terms(
         chi2 += w2 * float(e @ (e + w2 * (C @ Y) @ e))
         rows += len(e)
         used += 1
+    return g, S, chi2, rows, used
+
+
+def joint_terms(
+    chart: Chart,
+    x: np.ndarray,
+    model: BodyModel,
+    q0,
+    track,
+    sites,
+    information: np.ndarray,
+    weight: float,
+    *,
+    anchor: float,
+    damping: float,
+    usable: Callable | None = None,
+    more=(),
+) -> JointTerms:
+    """Gradient, Schur complement and Newton step of the surface block at a track.
+
+    Parameters
+    ----------
+    chart, x : the surface ``chart.surface(x)`` the track was made with
+    model : BodyModel
+    q0 : ndarray of shape (nq,), the given first pose (its sites are the anchor)
+    track : TrackResult of a run with that surface at ``weight``
+    sites : sequence of str
+    information : ndarray of shape (T, n, n), from :func:`image_information`
+    weight : float, the constraint weight of the run
+    anchor : float
+        Weight of frame 0's rows relative to one frame's; ``inf``: frame 0's sites lie on
+        the surface exactly (the Newton step keeps them there).
+    damping : float, relative damping of the pose blocks (as the tracker's)
+    usable : callable(diagnostics) -> bool, optional; frames for which it is False are
+        left out (default: every frame)
+    more : sequence of (track, information) pairs, optional
+        Other runs with the same surface over the same frames, in frame order (the clip
+        tracked backwards: :class:`geotrack.estimate.EstimateOptions` ``refine_runs``).
+        The frame sums of all runs are averaged before the anchor is added, so the terms
+        keep one run's scale: the runs see the same images.
+    """
+    runs = [(track, information), *more]
+    sums = [_frame_sums(chart, x, model, r, sites, i, weight, damping, usable) for r, i in runs]
+    g, S, chi2 = (sum(v[j] for v in sums) / len(sums) for j in range(3))
+    rows = round(sum(v[3] for v in sums) / len(sums))
+    used = min(v[4] for v in sums)
+    k = chart.k
+    w2 = weight**2
     p0 = model.site_positions(q0, sites)
     E0 = chart.jacobian(p0, x).reshape(-1, k)
     e0 = chart.residuals(p0, x).reshape(-1)

@@ -440,7 +440,7 @@ def test_the_estimation_tracks_a_clip_mapped_from_disk(
 def test_the_estimate_is_reported_on_the_last_lines(yaw_clip, tmp_path, capsys):
     prior = [{"site": "tip", "family": "circle", "direction": [0, 0, 1]}]
     (tmp_path / "priors.json").write_text(json.dumps(prior))
-    (tmp_path / "est.json").write_text(json.dumps({"max_rounds": 2}))
+    (tmp_path / "est.json").write_text(json.dumps({"max_rounds": 2, "refine_runs": 0}))
     args = [a for a in yaw_clip["args"] if a != "--quiet"]
     argv = [*args, "--estimate", str(tmp_path / "priors.json"), "--no-video"]
     argv += ["--estimate-options", str(tmp_path / "est.json")]

@@ -492,7 +492,9 @@ def test_the_budget_message_counts_the_scan_runs(arm):
     said the steps' share of it: "max_rounds=1 runs" for max_rounds=2)."""
     camera = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], 160, 120)
     qpos = _palm_on_circle(8)
-    opts = EstimateOptions(scan=(0.85,), turn_deg=(), max_rounds=2, uncertainty=False)
+    opts = EstimateOptions(
+        scan=(0.85,), turn_deg=(), max_rounds=2, refine_runs=0, uncertainty=False
+    )
     est = estimate_surface(render_clip(arm, camera, qpos), camera, arm, qpos[0], site="palm",
                            family="circle", direction=(0, 0, 1), options=opts)  # fmt: skip
     assert est.status is EstimateStatus.MAX_ROUNDS and len(est.rounds) == 2
@@ -503,6 +505,59 @@ def test_the_budget_message_counts_the_scan_runs(arm):
     # and its track says the surface has not settled
     assert est.track.status is TrackStatus.DEGRADED
     assert all("surface_unsettled" in d.issues for d in est.track.diagnostics)
+
+
+@pytest.mark.slow
+def test_the_steps_in_both_directions_follow_the_forward_iteration(arm, monkeypatch):
+    """``refine_runs``: after the forward iteration, each step tracks the clip forward from
+    the first pose and backward from that run's last pose with the same surface; the
+    returned run is one of these steps' forward runs; the forward iteration is the same
+    with and without them."""
+    camera = look_at([0.3, -0.75, 0.3], [0.3, 0.0, 0.0], 160, 120)
+    qpos = _palm_on_circle(12)
+    frames = render_clip(arm, camera, qpos)
+    calls = []
+    real = geotrack.track
+
+    def spy(clip, cam, model, q0, **kw):
+        result = real(clip, cam, model, q0, **kw)
+        calls.append((np.asarray(clip), np.array(q0), kw["constraints"], result))
+        return result
+
+    monkeypatch.setattr(geotrack, "track", spy)
+    inputs = dict(site="palm", family="circle", direction=(0, 0, 1))
+    base = dict(scan=(), turn_deg=(), uncertainty=False)
+    est = estimate_surface(frames, camera, arm, qpos[0], **inputs,
+                           options=EstimateOptions(**base))  # fmt: skip
+    both = [r.both_directions for r in est.rounds]
+    k = both.index(True)
+    assert not any(both[:k]) and all(both[k:])  # the steps in both directions come last
+    assert est.rounds[est.best_round - 1].both_directions
+    assert est.status is EstimateStatus.CONVERGED
+    by_track = {id(c[3]): i for i, c in enumerate(calls)}
+    for r in est.rounds[k:]:
+        i = by_track[id(r.track)]
+        clip, q0, cons, _ = calls[i + 1]  # the backward run follows its forward run
+        np.testing.assert_array_equal(clip, frames[::-1])
+        np.testing.assert_array_equal(q0, r.track.qpos[-1])
+        assert [c.surface for c in cons] == [c.surface for c in calls[i][2]]
+        np.testing.assert_array_equal(calls[i][1], qpos[0])
+    # without them: the forward iteration's rounds, the same surfaces to the bit
+    calls.clear()
+    fwd = estimate_surface(frames, camera, arm, qpos[0], **inputs,
+                           options=EstimateOptions(**base, refine_runs=0))  # fmt: skip
+    assert len(fwd.rounds) == k and len(calls) == 1 + k  # and the gradient-only start
+    for a, b in zip(fwd.rounds, est.rounds[:k], strict=True):
+        np.testing.assert_array_equal(a.surface.a.point, b.surface.a.point)
+        assert a.surface.a.radius == b.surface.a.radius
+    # at their budget still moving: the status and message say which budget
+    one = estimate_surface(frames, camera, arm, qpos[0], **inputs,
+                           options=EstimateOptions(**base, refine_runs=1, tol_m=1e-12))  # fmt: skip
+    assert (
+        one.status is EstimateStatus.MAX_ROUNDS and sum(r.both_directions for r in one.rounds) == 1
+    )
+    assert one.message.startswith("refine_runs=1 steps in both directions, Newton step ")
+    assert one.message.endswith("mm; raise refine_runs")
 
 
 def _two_views(arm, n_frames):

@@ -191,6 +191,42 @@ def test_outer_iteration_finds_the_profile_minimum(line_search):
         assert evals[-1].step < 1e-6 and abs(evals[-1].surface.offset - d_star) < 1e-5
 
 
+
+def test_a_backward_run_cancels_a_lag_that_changes_sign_with_time():
+    """``joint_terms(more=...)`` averages the runs' frame sums. A tracker that lags its
+    motion sees the point at b_t + l_t forward and at b_t − l_t with the clip reversed
+    (the motion, so the lag, changes sign): the mean's stationary point is the unbiased
+    evidence's, the forward run's alone is off by the lag. The same run twice is one."""
+    b, Ms = _problem(T=20, seed=3)
+    w = 0.3
+    model = PointModel()
+    chart = chart_for(Plane([0, 0, 1], 0.5), "plane", (0, 0, 1))
+    lag = np.zeros_like(b)
+    lag[:, 2] = 0.004 * np.sin(np.linspace(0, np.pi, len(b)))  # 4 mm at its largest
+    fwd = _constrained_track(b + lag, Ms, 0.5, w)
+    bwd = _constrained_track(b - lag, Ms, 0.5, w)
+    q0 = np.array([0.0, 0.0, 0.5])
+
+    def terms(track, more=()):
+        return joint_terms(chart, np.zeros(1), model, q0, track, ["s"], Ms, w, anchor=0.0,
+                           damping=0.0, more=more)  # fmt: skip
+
+    # the profile's minimum for evidence z (closed form, as above); quadratic problem, so
+    # one Newton step from the run's surface lands on it
+    wts = 1 / (w**-2 + np.array([np.linalg.inv(M)[2, 2] for M in Ms[1:]]))
+
+    def d_star(z):
+        return np.sum(wts * z[1:]) / np.sum(wts)
+
+    one, both = terms(fwd), terms(fwd, more=((bwd, Ms),))
+    assert abs(d_star(b[:, 2] + lag[:, 2]) - d_star(b[:, 2])) > 0.002  # the lag matters
+    np.testing.assert_allclose(0.5 + one.newton[0], d_star(b[:, 2] + lag[:, 2]), atol=1e-12)
+    np.testing.assert_allclose(0.5 + both.newton[0], d_star(b[:, 2]), atol=1e-12)
+    twice = terms(fwd, more=((fwd, Ms),))
+    for field in ("gradient", "schur", "newton", "chi2", "dof", "n_frames"):
+        np.testing.assert_allclose(getattr(twice, field), getattr(one, field), rtol=1e-12)
+
+
 def _short_steps(chart, target, beta):
     """evaluate(x) whose Newton step covers only ``beta`` of the way to ``target`` (the
     tracked poses absorbing part of each move, as on the door-full scene)."""
