@@ -201,8 +201,11 @@ class EstimateOptions:
         surface; tracked backwards the motion, and so the lag, changes sign, and the mean
         cancels it to first order. Each step costs two runs. The returned run is one of
         these steps' (their smallest Newton step, or their last at this budget); it is the
-        forward run, as every run the estimation returns. Door, dev seeds 0-9: see
-        docs/section3.md, "Both directions".
+        forward run, as every run the estimation returns. Dev seeds 0-9 (docs/section3.md,
+        "Where the door's estimated arc is off, and steps in both directions"): the hand's
+        median error 0.67 -> 0.57 mm on the door, its ratio to the true circle's 3.03x ->
+        2.70x over the door and door-full (median), a silent failure 180 mm off now ends
+        at this budget; runs that were within 1-2 mm of the hinge move 4-5 mm off.
     photometric_tie : float
         Photometric residuals within this fraction of each other are equal (the image
         cannot tell them apart): the joint line search then takes the step its quadratic
@@ -931,7 +934,8 @@ def _choose(rounds, opt: EstimateOptions, status=None) -> EstimateRound:
     of it are equal, and among those the round with the smallest Newton step wins (the
     joint method; the smallest distance for the alternation, which has none). Without
     Newton steps (the alternation) "newton" falls back to "photometric", and runs without
-    diagnostics to the distance."""
+    diagnostics to the distance. When there are steps in both directions
+    (``EstimateOptions.refine_runs``), only they are chosen from."""
     if any(r.both_directions for r in rounds):  # the steps in both directions answer
         rounds = [r for r in rounds if r.both_directions]
     used = _criterion_used(rounds, opt)

@@ -48,7 +48,11 @@ while plain steps from the same start reach 1–10 mm (median 3.1 mm); on seed 9
 iteration. From the second step on, the step's part along the last move is lengthened
 by the secant of the last two Newton steps (:func:`secant_step`, at most ``secant_max``
 times): the tracked poses are not the inner minimum the Schur complement assumes, so on
-door-full every step fell short (docs/section3.md, "The secant").
+door-full every step fell short (docs/section3.md, "The secant"). After that iteration,
+:class:`geotrack.estimate.EstimateOptions` ``refine_runs`` takes steps whose terms are the
+mean of a forward and a backward run (``joint_terms(more=...)``): the tracker lags its
+motion where the image sees the site poorly, and the lag changes sign with the direction
+of time.
 
 **Stopping and choice.** The iteration stops when the Newton step falls below ``tol``
 (metres, angles times the trajectory's extent) or after ``max_rounds`` runs (with the line

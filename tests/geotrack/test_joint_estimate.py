@@ -191,7 +191,6 @@ def test_outer_iteration_finds_the_profile_minimum(line_search):
         assert evals[-1].step < 1e-6 and abs(evals[-1].surface.offset - d_star) < 1e-5
 
 
-
 def test_a_backward_run_cancels_a_lag_that_changes_sign_with_time():
     """``joint_terms(more=...)`` averages the runs' frame sums. A tracker that lags its
     motion sees the point at b_t + l_t forward and at b_t − l_t with the clip reversed
