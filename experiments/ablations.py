@@ -190,6 +190,10 @@ def _write_rounds(out: Path, scene: str, results) -> Path:
                 g["round"], g["newton_step_mm"], marker="s", ls="--", label=f"{method}: Newton step"
             )
         chosen = g["best"].astype(bool).to_numpy()  # the round the method returned
+        both = g["round"][g["both_directions"].astype(bool)] if "both_directions" in g else []
+        if len(both):  # the steps in both directions (EstimateOptions.refine_runs)
+            for ax in axes:
+                ax.axvspan(both.min() - 0.5, both.max() + 0.5, color="0.92", zorder=0)
         for c in err_cols:
             v = np.maximum(g[c].to_numpy(), floor) if log else g[c].to_numpy()
             line = axes[1].plot(g["round"], v, marker="o", label=f"{method}: {c}")[0]
@@ -203,10 +207,11 @@ def _write_rounds(out: Path, scene: str, results) -> Path:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=6)
     fig.suptitle(
-        f"{scene}: section-3 surface estimation per round (* = the returned surface; "
-        f"errors < {floor:g} drawn at {floor:g})"
+        f"{scene}: section-3 surface estimation per round (* = the returned surface; grey: "
+        f"steps in both directions; errors < {floor:g} drawn at {floor:g})"
         if log
-        else f"{scene}: section-3 surface estimation per round (* = the returned surface)",
+        else f"{scene}: section-3 surface estimation per round (* = the returned surface; "
+        "grey: steps in both directions)",
         fontsize=9,
     )
     fig.tight_layout()

@@ -13,7 +13,8 @@
   every round's surface against the true locus, per (scene, seed, method, site, round);
   ``best`` marks the surface the track used, ``photometric``, ``newton_step_mm``,
   ``accepted`` and ``pull_px`` (:func:`geotrack.estimate.image_pull`) what the estimation
-  saw at that round (written only when such a method ran);
+  saw at that round, ``both_directions`` whether it was a step in both directions
+  (``EstimateOptions.refine_runs``) (written only when such a method ran);
 - ``detector.csv``, ``detector.md``: the loss detector scored on every frame of every run,
   per scene and method (:func:`detector_rows`; bad, good and alarm as in
   :mod:`experiments.robustness`);

@@ -374,6 +374,7 @@ def surface_table(method: str, out: MethodOutput, truth: Truth) -> pd.DataFrame:
             "newton_step_mm": 1000.0 * r.get("newton_step_m", np.nan),
             "accepted": r.get("accepted", True),
             "pull_px": r.get("pull_px", np.nan),
+            "both_directions": bool(r.get("both_directions", False)),
         }
         first_site = r["site"].split("+")[0]  # sites sharing one surface: "a+b+..."
         row.update(M.surface_errors(r["surface"], true_locus(truth.loci[first_site])))

@@ -373,6 +373,7 @@ def _estimated(ctx: MethodContext) -> MethodOutput:
                     "newton_step_m": r.newton_step_m,
                     "accepted": r.accepted,
                     "pull_px": r.pull_px,
+                    "both_directions": r.both_directions,
                     "method": est.method,
                     "criterion": est.criterion,
                 }
