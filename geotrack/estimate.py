@@ -153,7 +153,8 @@ class EstimateOptions:
         at 40 three of those converge, and the hand's worst error in the returned run (at
         the estimation weight) falls from 8.8 to 5.6 mm, its mean over the seeds from 1.57
         to 1.10 mm (docs/section3.md, "The budget").
-        Converged runs are the same either way.
+        Converged runs are the same either way. The steps in both directions that follow
+        have their own budget (``refine_runs``).
     line_search : bool
         joint: choose each step's length by the photometric residual (the earlier default)
         instead of taking the Gauss–Newton step (module docstring).
@@ -205,7 +206,8 @@ class EstimateOptions:
         "Where the door's estimated arc is off, and steps in both directions"): the hand's
         median error 0.67 -> 0.57 mm on the door, its ratio to the true circle's 3.03x ->
         2.70x over the door and door-full (median), a silent failure 180 mm off now ends
-        at this budget; runs that were within 1-2 mm of the hinge move 4-5 mm off.
+        at this budget; runs that were within 1-2 mm of the hinge move 4-5 mm off. Test
+        seeds: the door's ratio 3.2x -> 2.6x, door-full's 3.0x -> 4.0x.
     photometric_tie : float
         Photometric residuals within this fraction of each other are equal (the image
         cannot tell them apart): the joint line search then takes the step its quadratic
