@@ -830,27 +830,24 @@ def _estimate(
 
     from geotrack.tracker import quiet_status
 
-    def run(index, surface):
-        # every run is a step of the estimation: its frames' statuses go to the debug log
+    def run(index, surface, back_from=None):
+        # every run is a step of the estimation: its frames' statuses go to the debug log.
+        # ``back_from``: a forward run; the clip is tracked backwards from its last pose
+        # and the result put in frame order (a step in both directions)
         cons = extra if surface is None else extra + _constraints(surface, sites, opt.weight)
-        cb = None if callback is None else (lambda i: callback(index, i))
+        clips, start, frame = frames, q0, (lambda i: i)
+        if back_from is not None:
+            n = len(back_from.qpos)
+            clips = [c[::-1] for c in frames] if isinstance(camera, list) else frames[::-1]
+            start, frame = back_from.qpos[-1], (lambda i: n - 1 - i)
+        cb = None if callback is None else (lambda i: callback(index, frame(i)))
         with quiet_status():
-            return track_fn(
-                frames, camera, model, q0, constraints=cons, options=opt.tracker, callback=cb
+            result = track_fn(
+                clips, camera, model, start, constraints=cons, options=opt.tracker, callback=cb
             )
-
-    def run_back(index, surface, forward):
-        # the clip tracked backwards from the forward run's last pose, put in frame order
-        cons = extra + _constraints(surface, sites, opt.weight)
-        n = len(forward.qpos)
-        cb = None if callback is None else (lambda i: callback(index, n - 1 - i))
-        clips = [c[::-1] for c in frames] if isinstance(camera, list) else frames[::-1]
-        with quiet_status():
-            back = track_fn(
-                clips, camera, model, forward.qpos[-1], constraints=cons, options=opt.tracker,
-                callback=cb,
-            )  # fmt: skip
-        return _Reversed(np.asarray(back.qpos)[::-1], tuple(back.diagnostics)[::-1])
+        if back_from is None:
+            return result
+        return _Reversed(np.asarray(result.qpos)[::-1], tuple(result.diagnostics)[::-1])
 
     initial_track = None
     if initial is not None:
@@ -885,7 +882,7 @@ def _estimate(
 
     context = _Context(frames, camera, model, q0, sites, family, d, opt)
     if opt.method == "joint":
-        rounds, status, message, terms_of = _joint(context, surface, run, round_of, run_back)
+        rounds, status, message, terms_of = _joint(context, surface, run, round_of)
     else:
         rounds, status, message = _alternate(context, surface, fit_rms, fit, run, round_of)
         terms_of = None
@@ -1124,11 +1121,11 @@ def _image_prefers(cand: EstimateRound, best: EstimateRound, tie: float) -> bool
     return not (cand.pull_px >= best.pull_px)  # NaN on either side: the residual decides
 
 
-def _joint(ctx: _Context, surface, run, round_of, run_back=None):
+def _joint(ctx: _Context, surface, run, round_of):
     """Gauss–Newton on the shared block (joint_estimate), after a scan of the start's
     curvature and of its turns about the first site (``EstimateOptions.scan``,
-    ``turn_deg``); then, with ``run_back`` (a backward run at a surface, from a forward
-    run's last pose), the steps in both directions (``refine_runs``)."""
+    ``turn_deg``); then the steps in both directions (``refine_runs``; ``run(index,
+    surface, back_from=forward)`` tracks the clip backwards)."""
     from geotrack.joint_estimate import anchor_projection, chart_for, solve_joint
 
     opt = ctx.options
@@ -1221,7 +1218,7 @@ def _joint(ctx: _Context, surface, run, round_of, run_back=None):
     settled = _choose(rounds, opt, status)
     known_terms = terms.get(id(settled.track))
     free = known_terms is None or known_terms[1].basis.shape[1] > 0
-    if opt.refine_runs and run_back is not None and free:
+    if opt.refine_runs and free:
         # from the surface the forward runs settled on, steps in both directions (none
         # when frame 0's sites fix the surface: a plane through three of them)
         start = settled.surface
@@ -1234,7 +1231,7 @@ def _joint(ctx: _Context, surface, run, round_of, run_back=None):
             s = both.surface(x)
             index = len(rounds) + 1
             result = run(index, s)
-            back = run_back(index, s, result)
+            back = run(index, s, back_from=result)
             rounds.append(round_of(index, s, result, float("nan"), both_directions=True))
             t = _terms_at(ctx, both, x, result, back)
             terms[id(result)] = (both, t)
