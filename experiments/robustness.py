@@ -18,7 +18,10 @@ Outputs in the output directory (``results/ablations/`` by default):
   those frames (also ``robustness_all_detector.*`` over every scene of the command);
 - ``robustness_<scene>_detector_sweep.csv`` / ``.png``: the same frames re-scored with other
   bounds of ``weakly_determined`` (:func:`detector_sweep`), the trade-off a user makes when
-  setting ``TrackerOptions.max_sensitivity_m``.
+  setting ``TrackerOptions.max_sensitivity_m``;
+- ``robustness_<scene>_calibration.csv``: the sensitivity bound against the frames' true
+  errors per variant, resolution and method (:func:`bound_calibration`): how often the
+  error is within the bound, and whether the bound is larger on bad frames than on good.
 
 The loss detector: a frame is *bad* when its constrained-site error exceeds
 :data:`BAD_SITE_MM` or its MPJPE :data:`BAD_MPJPE_MM`, *good* when the site error is below
@@ -62,6 +65,7 @@ __all__ = [
     "cells",
     "detector_table",
     "detector_sweep",
+    "bound_calibration",
     "rescore",
     "run_robustness",
 ]
@@ -250,6 +254,66 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
     return alarm
 
 
+def _auc(score: np.ndarray, positive: np.ndarray) -> float:
+    """P(score of a positive > score of a negative), ties counted half (the area under the
+    ROC curve; 0.5: the score does not separate them); NaN without both classes."""
+    n1 = int(positive.sum())
+    n0 = len(positive) - n1
+    if n1 == 0 or n0 == 0:
+        return float("nan")
+    ranks = pd.Series(score).rank().to_numpy()
+    return float((ranks[positive].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
+
+
+#: (error column, bound column) pairs :func:`bound_calibration` compares: the constrained
+#: sites' error with their bound (largest over the sites), the MPJPE with the body
+#: origins' bound (mean over the moving bodies).
+CALIBRATION_PAIRS = {
+    "site": ("site_err_mm", "diag_site_sensitivity_m"),
+    "body": ("mpjpe_mm", "diag_sensitivity_m"),
+}
+
+
+def bound_calibration(frames: pd.DataFrame) -> pd.DataFrame:
+    """The sensitivity bound (``FrameDiagnostics.site_sensitivity_m``, ``sensitivity_m``)
+    against the true error of the same frames, per (scene, variant, resolution, method)
+    group present in ``frames`` (frame 0 not counted). For each pair of
+    :data:`CALIBRATION_PAIRS` (frames with a finite bound): ``<pair>_covered``, the share
+    of frames whose error is within the bound; ``<pair>_ratio_p10/p50/p90``, quantiles of
+    error / bound; ``<pair>_bound_good_mm`` / ``_bad_mm``, the median bound on the good and
+    the bad frames (as the detector classes them); ``<pair>_auc``, the probability that a
+    bad frame has the larger bound than a good one (0.5: the bound does not tell them
+    apart, below 0.5: it is larger on the good ones). ``good_in_first_10`` is the share of
+    the good frames that are among frames 1–10."""
+    frames = frames[frames["frame"] > 0]
+    keys = [k for k in ("scene", "variant", "width", "height", "method") if k in frames]
+    rows = []
+    for key, g in frames.groupby(keys, sort=False) if keys else [((), frames)]:
+        bad, good, _ = _classes(g)
+        row = dict(zip(keys, key if isinstance(key, tuple) else (key,), strict=True))
+        row.update(frames=len(g), good=int(good.sum()), bad=int(bad.sum()))
+        row["good_in_first_10"] = (
+            float((good & (g["frame"] <= 10)).sum() / good.sum()) if good.any() else np.nan
+        )
+        for name, (err_col, bound_col) in CALIBRATION_PAIRS.items():
+            if bound_col not in g:
+                continue
+            bound = 1e3 * g[bound_col].astype(float)
+            err = g[err_col].astype(float)
+            ok = np.isfinite(bound.to_numpy()) & np.isfinite(err.to_numpy())
+            ratio = (err / bound)[ok]
+            row[f"{name}_frames"] = int(ok.sum())
+            row[f"{name}_covered"] = float((ratio <= 1.0).mean()) if ok.any() else np.nan
+            for q in (10, 50, 90):
+                row[f"{name}_ratio_p{q}"] = float(ratio.quantile(q / 100)) if ok.any() else np.nan
+            row[f"{name}_bound_good_mm"] = float(bound[ok & good].median())
+            row[f"{name}_bound_bad_mm"] = float(bound[ok & bad].median())
+            scored = ok & (good | bad).to_numpy()
+            row[f"{name}_auc"] = _auc(bound[scored].to_numpy(), bad[scored].to_numpy())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def detector_sweep(frames: pd.DataFrame, bounds=SWEEP_BOUNDS_M, by: str = "scene") -> pd.DataFrame:
     """Recall and false-alarm rate per ``by`` value (and over all frames) with the bound of
     ``weakly_determined`` (``max_sensitivity_m`` = ``max_site_sensitivity_m``) at each of
@@ -359,6 +423,9 @@ def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
         return
     sweep = detector_sweep(mine)
     write_csv(out / f"robustness_{name}_detector_sweep.csv", sweep, float_format="%.6g")
+    write_csv(
+        out / f"robustness_{name}_calibration.csv", bound_calibration(frames), float_format="%.6g"
+    )
     fig = sweep_figure(sweep, name)
     save_figure(fig, out / f"robustness_{name}_detector_sweep.png")
     plt.close(fig)

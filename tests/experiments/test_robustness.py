@@ -235,3 +235,27 @@ def test_detector_sweep_trades_recall_for_false_alarms():
     assert np.isnan(s.loc[(5.0, "b"), "recall"])  # no bad frame in b
     fig = robustness.sweep_figure(sweep, "test")
     assert len(fig.axes[0].lines) == 3 + 2  # a curve per scene and "all", two target lines
+
+
+def test_bound_calibration_compares_the_bound_with_the_true_error(tmp_path):
+    # scene a: good frames (1, 2 mm) with bounds 4 mm, bad ones (30, 40 mm) with 25 mm
+    good = _diagnostics([3.0, 3.0], site_sensitivity_m=0.004)
+    bad = _diagnostics([10.0, 10.0], site_sensitivity_m=0.025)
+    a = _columns(good + bad, site=[1.0, 2.0, 30.0, 40.0], mpjpe=[1.0] * 4, scene="a")
+    # scene b: the same errors, every frame with the same bound: no separation
+    same = _diagnostics([5.0] * 4, site_sensitivity_m=0.01)
+    b = _columns(same, site=[1.0, 2.0, 30.0, 40.0], mpjpe=[1.0] * 4, scene="b")
+    b.loc[3, "frame"] = 12  # a bad frame late in the clip
+    table = robustness.bound_calibration(pd.concat([a, b], ignore_index=True))
+    t = table.set_index("scene")
+    assert list(t.index) == ["a", "b"] and set(t["frames"]) == {4}
+    assert t.loc["a", "site_covered"] == 0.5  # 1/4, 2/4 within; 30/25, 40/25 not
+    assert t.loc["a", "site_ratio_p50"] == pytest.approx(np.median([0.25, 0.5, 1.2, 1.6]))
+    assert t.loc["a", "site_bound_good_mm"] == pytest.approx(4.0)
+    assert t.loc["a", "site_bound_bad_mm"] == pytest.approx(25.0)
+    assert t.loc["a", "site_auc"] == 1.0 and t.loc["b", "site_auc"] == 0.5
+    assert t.loc["a", "body_covered"] == 1.0 and t.loc["a", "body_auc"] == 1.0
+    assert t.loc["a", "good_in_first_10"] == 1.0 and t.loc["b", "good_in_first_10"] == 1.0
+    robustness._write_detector(tmp_path, "x", a)
+    written = pd.read_csv(tmp_path / "robustness_x_calibration.csv")
+    assert written.loc[0, "site_covered"] == 0.5
