@@ -213,7 +213,11 @@ _RULE_FIELDS = (
     "image_pull_px",
     "sensitivity_m",
     "site_sensitivity_m",
+    "check_sensitivity_m",
 )
+#: Of those, fields that tables written before they existed lack (read as NaN: not measured,
+#: which raises no issue, as the tracker then did).
+_LATER_FIELDS = ("check_sensitivity_m",)
 
 
 def _split(column: pd.Series) -> list[tuple[str, ...]]:
@@ -228,6 +232,9 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
     feed back into the tracking, so with the run's own options this gives the recorded
     status (a test checks it)."""
     needed = (*_RULE_FIELDS, "issues", "active_limits")
+    frames = frames.assign(
+        **{f"diag_{k}": np.nan for k in _LATER_FIELDS if f"diag_{k}" not in frames}
+    )
     missing = [f"diag_{k}" for k in needed if f"diag_{k}" not in frames]
     if missing:
         raise GeoTrackError(

@@ -231,7 +231,8 @@ class TrackerOptions:
         frame there.
     max_sensitivity_m, max_site_sensitivity_m : float
         DEGRADED (``weakly_determined``) when the residual left at the final pose could move
-        the body origins (mean) or a constrained site by more than this, metres (see
+        the body origins (mean) or a constrained or checked site (``max_site_sensitivity_m``)
+        by more than this, metres (see
         ``FrameDiagnostics.sensitivity_m``). 5 mm, chosen on the dev clips (door and ski,
         seeds 0-4, 640x480). Over the robustness matrix (dev seeds, every cell) it flags
         all but two of the ski's frames off by > 20 mm (depth along the slope), but also
@@ -485,6 +486,10 @@ class FrameDiagnostics:
         origins (a bound for coherent residuals, see ``Tracker._sensitivity``), metres,
         mean over the bodies that move
     site_sensitivity_m : float, the same for the constrained sites (largest), metres
+    check_sensitivity_m : float, the same for the checked sites (``Tracker(checks=...)``,
+        largest), metres: how far the image could move a site the solve does not hold on
+        its locus; ``off_locus`` sees only the distance from the locus, this also a move
+        along it
     deviation_m : float, the standard deviation of the body origins' positions (mean over
         the bodies that move) if the residuals were independent with the robust scale σ:
         ``σ ‖J M⁻¹ Aᵀ ρ‖₂`` per axis, the norm over the axes, metres. It shrinks like
@@ -524,6 +529,7 @@ class FrameDiagnostics:
     rekeyed: tuple = ()
     sensitivity_m: float = float("nan")
     site_sensitivity_m: float = float("nan")
+    check_sensitivity_m: float = float("nan")
     deviation_m: float = float("nan")
     site_deviation_m: float = float("nan")
     contacts: tuple = ()
@@ -627,7 +633,8 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
     ``constraint_conflict``       ``image_pull_px > conflict_px``
     ``off_locus``                 ``check_distance_m > check_tolerance_m``
     ``weakly_determined``         ``sensitivity_m > max_sensitivity_m`` or
-                                  ``site_sensitivity_m > max_site_sensitivity_m``
+                                  ``site_sensitivity_m`` or ``check_sensitivity_m``
+                                  ``> max_site_sensitivity_m``
     ============================  =========================================================
 
     Other NaN evidence (nothing measured) raises no issue of its own; a frame that failed
@@ -655,7 +662,11 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
         issues.append("constraint_conflict")
     if d.check_distance_m > o.check_tolerance_m:
         issues.append("off_locus")
-    if d.sensitivity_m > o.max_sensitivity_m or d.site_sensitivity_m > o.max_site_sensitivity_m:
+    if (
+        d.sensitivity_m > o.max_sensitivity_m
+        or d.site_sensitivity_m > o.max_site_sensitivity_m
+        or d.check_sensitivity_m > o.max_site_sensitivity_m
+    ):
         issues.append("weakly_determined")
     return tuple(dict.fromkeys(issues))
 
@@ -1268,6 +1279,7 @@ class Tracker:
             active_limits=fit["active_limits"],
             sensitivity_m=fit["sensitivity"],
             site_sensitivity_m=fit["site_sensitivity"],
+            check_sensitivity_m=fit["check_sensitivity"],
             deviation_m=fit["deviation"],
             site_deviation_m=fit["site_deviation"],
             contacts=self.contacts.in_contact if self.contacts is not None else (),
@@ -1665,6 +1677,7 @@ class Tracker:
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
             sensitivity=float("nan"),
             site_sensitivity=float("nan"),
+            check_sensitivity=float("nan"),
             deviation=float("nan"),
             site_deviation=float("nan"),
         )
@@ -1727,11 +1740,11 @@ class Tracker:
         axis is ``σ Σ_i |(J M⁻¹ Aᵀ ρ)_i|``; the norm over the three axes, metres. Unlike a
         standard deviation (residuals independent, shrinking with 1/√N) this bounds a
         coherent residual — shading, resampling, a slightly wrong model — the kind that
-        biases a direct alignment. Body origins (mean over moving bodies) and constrained
-        sites (largest). Beside it, that standard deviation, ``σ ‖(J M⁻¹ Aᵀ ρ)‖₂`` per
-        axis (``deviation``, ``site_deviation``; evidence only). ``A``, ``rho``,
-        ``sigma_r``: per view (each view's rows with its own σ; a view without points is
-        left out)."""
+        biases a direct alignment. Body origins (mean over moving bodies), constrained
+        sites and checked sites (largest). Beside it, that standard deviation,
+        ``σ ‖(J M⁻¹ Aᵀ ρ)‖₂`` per axis (``deviation``, ``site_deviation``; evidence only).
+        ``A``, ``rho``, ``sigma_r``: per view (each view's rows with its own σ; a view
+        without points is left out)."""
         try:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
@@ -1739,6 +1752,7 @@ class Tracker:
             return dict(
                 sensitivity=nan,
                 site_sensitivity=nan,
+                check_sensitivity=nan,
                 deviation=nan,
                 site_deviation=nan,
                 seen=np.zeros(len(M)),
@@ -1766,6 +1780,11 @@ class Tracker:
         if self._now:
             _, jac = self.body.site_jacobians(q, [c.site for c in self._now])
             site, site_sd = (float(np.max(v)) for v in bound(jac))
+        check = nan
+        checked = active_constraints(self.checks, self.index)
+        if checked:
+            _, jac = self.body.site_jacobians(q, [c.site for c in checked])
+            check = float(np.max(bound(jac)[0]))
         # per coordinate, the share of it the rows (not the damping) determined:
         # 1 − μ (M⁻¹)_ii, 0 where no row sees it (FrameDiagnostics.unseen; unseen_velocity)
         inv_diag = np.diag(scipy.linalg.cho_solve(factor, np.eye(len(M))))
@@ -1773,6 +1792,7 @@ class Tracker:
         return dict(
             sensitivity=body,
             site_sensitivity=site,
+            check_sensitivity=check,
             deviation=body_sd,
             site_deviation=site_sd,
             seen=share,

@@ -220,6 +220,13 @@ def test_rescore_with_the_default_options_gives_the_recorded_status():
     assert list(robustness.rescore(frames, looser)) == [False, False, False, True, True, False]
     with pytest.raises(GeoTrackError, match="diag_"):
         robustness.rescore(frames.drop(columns=["diag_sensitivity_m"]), looser)
+    # a checked site's bound (check_sensitivity_m) past the site bound: weakly_determined;
+    # a table written before that field existed reads it as not measured
+    checked = _columns(_diagnostics([1.0], check_sensitivity_m=0.01), site=[1.0], mpjpe=[1.0])
+    assert list(checked["status"]) == ["DEGRADED"]
+    assert list(robustness.rescore(checked, geotrack.TrackerOptions())) == [True]
+    old = checked.drop(columns=["diag_check_sensitivity_m"])
+    assert list(robustness.rescore(old, geotrack.TrackerOptions())) == [False]
 
 
 def test_detector_sweep_trades_recall_for_false_alarms():

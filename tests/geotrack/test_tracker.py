@@ -1,5 +1,6 @@
 """The tracking engine on the small textured arm (tests/geotrack/conftest.py)."""
 
+import dataclasses
 import inspect
 import logging
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 import geotrack
+from geotrack.tracker import frame_issues
 from tests.geotrack.conftest import ARM_Q0, ARM_XML, FREE_XML, arm_motion, look_at, render_clip
 
 O = geotrack.TrackerOptions
@@ -430,6 +432,27 @@ def test_checks_report_the_sites_distance_and_leave_the_track_alone(arm, arm_cam
     off = geotrack.track(frames[:5], arm_camera, arm, truth[0], checks=wrong)
     assert all("off_locus" in d.issues for d in off.diagnostics)
     assert off.status is geotrack.TrackStatus.DEGRADED
+
+
+def test_a_checked_site_gets_the_bound_of_a_constrained_one(arm, arm_camera, circle_clip):
+    # A checked site is not held by the solve, so the image alone must pin it: its bound
+    # (check_sensitivity_m) is computed like a constrained site's, without the constraint
+    # rows, and is larger than the same site's bound as a constraint. Past the site bound
+    # it makes the frame weakly_determined (off_locus sees only the distance from the locus).
+    frames, truth, cons = circle_clip
+    checked = geotrack.track(frames[:6], arm_camera, arm, truth[0], checks=cons).diagnostics
+    held = geotrack.track(frames[:6], arm_camera, arm, truth[0], constraints=cons).diagnostics
+    free = geotrack.track(frames[:3], arm_camera, arm, truth[0]).diagnostics
+    bound = np.array([d.check_sensitivity_m for d in checked[1:]])
+    assert np.all(np.isfinite(bound)) and np.all(bound > 0)
+    assert all(np.isnan(d.check_sensitivity_m) for d in free + held)
+    assert np.all(bound > np.array([d.site_sensitivity_m for d in held[1:]]))
+    tight = dataclasses.replace(
+        geotrack.TrackerOptions(), max_site_sensitivity_m=0.5 * float(bound.min())
+    )
+    assert all("weakly_determined" in frame_issues(d, tight) for d in checked[1:])
+    loose = dataclasses.replace(tight, max_site_sensitivity_m=2.0 * float(bound.max()))
+    assert not any("weakly_determined" in frame_issues(d, loose) for d in checked[1:])
 
 
 def test_a_check_holds_only_while_its_schedule_is_on(arm, arm_camera, circle_clip):
