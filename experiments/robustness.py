@@ -272,11 +272,13 @@ def _auc(score: np.ndarray, positive: np.ndarray) -> float:
     return float((ranks[positive].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
 
 
-#: (error column, bound column) pairs :func:`bound_calibration` compares: the constrained
-#: sites' error with their bound (largest over the sites), the MPJPE with the body
+#: (error column, bound column) pairs :func:`bound_calibration` compares: the sites' error
+#: with the constrained sites' bound and (gradient-only runs, whose sites are checks) with
+#: the checked sites' bound (each the largest over the sites), the MPJPE with the body
 #: origins' bound (mean over the moving bodies).
 CALIBRATION_PAIRS = {
     "site": ("site_err_mm", "diag_site_sensitivity_m"),
+    "check": ("site_err_mm", "diag_check_sensitivity_m"),
     "body": ("mpjpe_mm", "diag_sensitivity_m"),
 }
 
@@ -303,8 +305,8 @@ def bound_calibration(frames: pd.DataFrame) -> pd.DataFrame:
             float((good & (g["frame"] <= 10)).sum() / good.sum()) if good.any() else np.nan
         )
         for name, (err_col, bound_col) in CALIBRATION_PAIRS.items():
-            if bound_col not in g:
-                continue
+            if bound_col not in g:  # a table written before the field existed
+                g = g.assign(**{bound_col: np.nan})
             bound = 1e3 * g[bound_col].astype(float)
             err = g[err_col].astype(float)
             ok = np.isfinite(bound.to_numpy()) & np.isfinite(err.to_numpy())

@@ -263,6 +263,7 @@ def test_bound_calibration_compares_the_bound_with_the_true_error(tmp_path):
     assert t.loc["a", "site_auc"] == 1.0 and t.loc["b", "site_auc"] == 0.5
     assert t.loc["a", "body_covered"] == 1.0 and t.loc["a", "body_auc"] == 1.0
     assert t.loc["a", "good_in_first_10"] == 1.0 and t.loc["b", "good_in_first_10"] == 1.0
+    assert t.loc["a", "check_frames"] == 0 and np.isnan(t.loc["a", "check_covered"])
     robustness._write_detector(tmp_path, "x", a)
     written = pd.read_csv(tmp_path / "robustness_x_calibration.csv")
     assert written.loc[0, "site_covered"] == 0.5
