@@ -44,6 +44,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+import scipy.stats
 
 import geotrack
 from experiments.ablations import aggregate
@@ -263,13 +264,12 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
 
 def _auc(score: np.ndarray, positive: np.ndarray) -> float:
     """P(score of a positive > score of a negative), ties counted half (the area under the
-    ROC curve; 0.5: the score does not separate them); NaN without both classes."""
-    n1 = int(positive.sum())
-    n0 = len(positive) - n1
-    if n1 == 0 or n0 == 0:
+    ROC curve, the Mann–Whitney U over n₁ n₀; 0.5: the score does not separate them); NaN
+    without both classes."""
+    pos, neg = score[positive], score[~positive]
+    if len(pos) == 0 or len(neg) == 0:
         return float("nan")
-    ranks = pd.Series(score).rank().to_numpy()
-    return float((ranks[positive].sum() - n1 * (n1 + 1) / 2) / (n1 * n0))
+    return float(scipy.stats.mannwhitneyu(pos, neg).statistic / (len(pos) * len(neg)))
 
 
 #: (error column, bound column) pairs :func:`bound_calibration` compares: the sites' error
