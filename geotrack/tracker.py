@@ -21,9 +21,10 @@ frame. A body is re-keyed — its points and intensities taken anew from the cur
 at the estimated pose — when it has turned more than ``rekey_rotation_deg`` since its key
 frame (its appearance changes with the view and the light: foreshortening, shading, new
 surface), or when its key points cover less than ``rekey_coverage`` of its visible pixels,
-and only on frames whose status is OK (a lost body keeps the key it can be recovered
-with). Between re-keys nothing drifts; aligning to the previous frame (``reference=False``)
-re-keys every body every frame and drifts; a key that is never renewed goes stale.
+and not on frames that are LOST, nor for a body that does not match its key (a lost body
+keeps the key it can be recovered with). Between re-keys nothing drifts; aligning to the
+previous frame (``reference=False``) re-keys every body every frame and drifts; a key that
+is never renewed goes stale.
 
 Status: every frame gets a :class:`FrameStatus` from what the tracker sees, by the rule in
 :func:`frame_status` (``FrameDiagnostics.issues`` says why).
