@@ -1,9 +1,13 @@
 """Issue 11, item 2: contacts that start and stop (the ``walk`` scene), found automatically.
 
     python -m experiments.contacts [--scene walk] [--seeds 0-4] [--frames N] [--cameras N]
-        [--out results/contacts/walk.csv] [--png results/contacts/walk_timeline.png]
+        [--options OPTIONS.json] [--out results/contacts/walk.csv]
+        [--png results/contacts/walk_timeline.png]
 
-Four trackers per seed, all the default tracker (TrackerOptions()):
+Four trackers per seed, all the default tracker (TrackerOptions(); ``--options``: a JSON
+object of TrackerOptions fields to change in every one of them, e.g.
+``{"rekey_rotation_deg": 8}``, how a candidate default is tried on contacts found while
+tracking):
 
 - ``gradient``: no constraint;
 - ``always-on``: every contact site of the scene's "contact" prior on the ground plane in
@@ -37,6 +41,7 @@ and detected contacts of the first seed.
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 from pathlib import Path
 
@@ -48,7 +53,8 @@ from experiments import evaluate as E
 from experiments.cli import Parser, check_files, cli_main, positive_int, seed_list, write_rows
 from experiments.methods import MethodContext, contact_options
 from experiments.runner import run_method
-from geotrack.io import atomic_path
+from geotrack.formats import options_from_dict
+from geotrack.io import atomic_path, read_json
 
 __all__ = [
     "user_context",
@@ -213,37 +219,33 @@ def stance_points(seq, model, true: dict, found: dict, auto_qpos) -> dict:
     }
 
 
-def run_seed(seq, *, progress: bool = False, decompose: bool = False) -> tuple[list[dict], dict]:
-    """Every tracker of :data:`TRACKERS` on ``seq`` (and with ``decompose`` the hybrids of
-    :func:`hybrid_constraints`): summary rows, and the true and detected contacts
-    (site -> (T,) bool) of the automatic run."""
+def run_seed(
+    seq, *, progress: bool = False, decompose: bool = False, options_overrides=None
+) -> tuple[list[dict], dict]:
+    """The four trackers (module docstring) on ``seq`` (and with ``decompose`` the hybrids
+    of :func:`hybrid_constraints`), each with ``options_overrides`` (TrackerOptions fields)
+    if given: summary rows, and the true and detected contacts (site -> (T,) bool) of the
+    automatic run."""
     model = geotrack.BodyModel.from_xml(seq.body_xml, tracked_joints=seq.tracked_joints)
     truth = E.truth_of(seq, model)
     ground = always_on(seq, model)
     sites = [c.site for c in ground]
     true = true_contacts(seq, sites)
+    common = dict(model=model, truth=truth, progress=progress, options_overrides=options_overrides)
     runs = {
-        "gradient": run_method(seq, "gradient", model=model, truth=truth, progress=progress),
+        "gradient": run_method(seq, "gradient", **common),
         "always-on": run_method(
-            dataclasses.replace(seq, constraints=ground),
-            "constrained",
-            model=model,
-            truth=truth,
-            progress=progress,
+            dataclasses.replace(seq, constraints=ground), "constrained", **common
         ),
-        "schedule": run_method(seq, "constrained", model=model, truth=truth, progress=progress),
-        "automatic": run_method(seq, "estimated", model=model, truth=truth, progress=progress),
+        "schedule": run_method(seq, "constrained", **common),
+        "automatic": run_method(seq, "estimated", **common),
     }
     found = detected_contacts(runs["automatic"].output.diagnostics, sites)
     auto_qpos = np.asarray(runs["automatic"].output.qpos)
     if decompose:
         for name, cons in hybrid_constraints(seq, model, found, auto_qpos).items():
             runs[name] = run_method(
-                dataclasses.replace(seq, constraints=cons),
-                "constrained",
-                model=model,
-                truth=truth,
-                progress=progress,
+                dataclasses.replace(seq, constraints=cons), "constrained", **common
             )
     rows = []
     for name, r in runs.items():
@@ -294,6 +296,12 @@ def parser() -> Parser:
     p.add_argument(
         "--cameras", type=positive_int, default=1, help="cameras (1-4), every tracker uses all"
     )
+    p.add_argument(
+        "--options",
+        default=None,
+        help="JSON file of TrackerOptions fields to change in every tracker, e.g. "
+        '{"rekey_rotation_deg": 8} (the fields of geotrack track --options, no preset)',
+    )
     p.add_argument("--out", default=None, help="CSV of the results (written at the end)")
     p.add_argument("--png", default=None, help="contact timeline of the first seed")
     p.add_argument(
@@ -304,15 +312,32 @@ def parser() -> Parser:
     return p
 
 
+def read_overrides(path) -> dict:
+    """TrackerOptions fields to change, from a JSON object file (:func:`geotrack.formats.
+    options_from_dict` checks the names and values; a preset is not a change of fields)."""
+    d = read_json(path, "options")
+    if isinstance(d, dict) and "preset" in d:
+        raise geotrack.GeoTrackError(
+            f"{path}: 'preset' has no meaning here (the trackers keep their own); give only "
+            "the TrackerOptions fields to change"
+        )
+    options_from_dict(d, source=str(path))
+    return dict(d)
+
+
 def run_all(args) -> int:
     logging.getLogger("geotrack").setLevel(logging.ERROR)  # statuses are in the table
     check_files(args.out, args.png)
+    overrides = read_overrides(args.options) if args.options else {}
     rows = []
     for seed in args.seeds:
         seq = sim_scenes.render(args.scene, seed=seed, n_frames=args.frames, n_cameras=args.cameras)
-        seed_rows, contacts = run_seed(seq, decompose=args.decompose)
+        seed_rows, contacts = run_seed(seq, decompose=args.decompose, options_overrides=overrides)
         for row in seed_rows:
-            rows.append({"scene": args.scene, "seed": seed, "cameras": args.cameras, **row})
+            row = {"scene": args.scene, "seed": seed, "cameras": args.cameras, **row}
+            if overrides:
+                row["options"] = json.dumps(overrides, sort_keys=True)
+            rows.append(row)
             extra = ""
             if row["tracker"] == "automatic":
                 extra = (

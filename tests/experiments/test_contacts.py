@@ -1,6 +1,7 @@
 """experiments.contacts: scoring detected contacts against the true stance phases."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from experiments.contacts import (
@@ -198,3 +199,46 @@ def test_the_true_schedule_holds_the_walks_that_a_far_switch_on_lost(seed, bar_m
     r = run_method(seq, "constrained", progress=False)
     assert r.summary["lost_frame"] == -1
     assert r.summary["mpjpe_mm"] <= bar_mm
+
+
+def test_options_change_every_tracker_of_the_contacts_study(tmp_path, monkeypatch, capsys):
+    """``python -m experiments.contacts --options FILE``: the fields reach every tracker's
+    run and the CSV says which were changed; a bad file is one line before any render."""
+    import json
+
+    from experiments import contacts
+
+    monkeypatch.setenv("GEOTRACK_CACHE", str(tmp_path / "cache"))
+    good = tmp_path / "options.json"
+    good.write_text(json.dumps({"rekey_rotation_deg": 8.0}))
+    seen = []
+    real = contacts.run_method
+
+    def spy(seq, method, **kw):
+        seen.append((method, kw.get("options_overrides")))
+        return real(seq, method, **kw)
+
+    monkeypatch.setattr(contacts, "run_method", spy)
+    out = tmp_path / "walk.csv"
+    argv = ["--seeds", "0", "--frames", "6", "--options", str(good), "--out", str(out)]
+    assert contacts.main(argv) == 0
+    assert sorted(m for m, _ in seen) == ["constrained", "constrained", "estimated", "gradient"]
+    assert all(o == {"rekey_rotation_deg": 8.0} for _, o in seen)
+    table = pd.read_csv(out)
+    assert list(table["tracker"]) == ["gradient", "always-on", "schedule", "automatic"]
+    assert set(table["options"]) == {'{"rekey_rotation_deg": 8.0}'}
+    capsys.readouterr()
+
+    for text, match in [
+        ('{"rekey_degrees": 8}', "unknown option"),
+        ('{"preset": "paper"}', "preset"),
+        ('{"rekey_rotation_deg": -1}', "rekey_rotation_deg"),
+        ("[8]", "JSON object"),
+    ]:
+        bad = tmp_path / "bad.json"
+        bad.write_text(text)
+        seen.clear()
+        assert contacts.main(["--seeds", "0", "--frames", "6", "--options", str(bad)]) == 1
+        err = capsys.readouterr().err
+        assert match in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+        assert seen == []  # refused before anything ran
