@@ -30,7 +30,10 @@ and, on the ``automatic`` row, how far its stance points are from the true ones
 first camera's viewing ray (``stance_point_depth_mm``).
 
 Per run: MPJPE (mm, mean over frames; bodies a tracked joint moves), foot skating (the
-estimated motion of a site during a true stance, mm/frame, mean), and for ``automatic`` the
+estimated motion of a site during a true stance, mm/frame, mean), the loss detector's
+counts (``bad_frames`` and ``bad_flagged``: frames with a site over 20 mm off or MPJPE over
+50 mm, and those of them not OK; ``good_frames`` and ``good_flagged``: both under 5 mm, and
+those with an alarm; as the robustness matrix scores them), and for ``automatic`` the
 contact detection against the true stance phases: precision and recall over (site, frame)
 pairs, and the touch-down and lift-off latencies in frames (detected minus true; positive
 = late), the median over every phase of every site. One printed line and one CSV row
@@ -256,12 +259,29 @@ def run_seed(
             "site_err_mm": r.summary["site_err_mm"],
             "status": r.output.status[-1] if r.output.status else "",
             "lost_frames": int(sum(s == "LOST" for s in r.output.status)),
+            **_detector(r.frames),
         }
         if name == "automatic":
             row.update(detection(true, found))
             row.update(stance_points(seq, model, true, found, auto_qpos))
         rows.append(row)
     return rows, {"true": true, "found": found}
+
+
+def _detector(frames) -> dict:
+    """The loss detector on one run's frames, scored as the robustness matrix scores it
+    (:func:`experiments.robustness.detector_table`): bad frames (a site over 20 mm off or
+    MPJPE over 50 mm) and how many are not OK, good frames (both under 5 mm) and how many
+    raise an alarm."""
+    from experiments.robustness import detector_table
+
+    det = detector_table(frames.assign(run=""), by="run").iloc[-1]
+    return {
+        "bad_frames": int(det["bad"]),
+        "bad_flagged": int(det["alarms_on_bad"]),
+        "good_frames": int(det["good"]),
+        "good_flagged": int(det["alarms_on_good"]),
+    }
 
 
 def _timeline_png(path: str, contacts: dict, title: str) -> None:

@@ -227,6 +227,18 @@ def test_options_change_every_tracker_of_the_contacts_study(tmp_path, monkeypatc
     table = pd.read_csv(out)
     assert list(table["tracker"]) == ["gradient", "always-on", "schedule", "automatic"]
     assert set(table["options"]) == {'{"rekey_rotation_deg": 8.0}'}
+    # the loss detector's counts per run: frames 1-5 scored (frame 0 is the given pose)
+    for bad, flagged, good, alarms in table[
+        ["bad_frames", "bad_flagged", "good_frames", "good_flagged"]
+    ].itertuples(index=False):
+        assert 0 <= flagged <= bad and 0 <= alarms <= good and bad + good <= 5
+    # measured (seed 0, 6 frames): every contact site on the floor in every frame pulls the
+    # swinging foot down, 5 of 5 frames bad and all of them flagged; the true schedule's 5
+    # frames are good
+    rows = table.set_index("tracker")
+    assert rows.loc["always-on", "bad_frames"] >= 3
+    assert rows.loc["always-on", "bad_flagged"] == rows.loc["always-on", "bad_frames"]
+    assert rows.loc["schedule", "good_frames"] >= 3
     capsys.readouterr()
 
     for text, match in [
