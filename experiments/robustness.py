@@ -209,6 +209,7 @@ _RULE_FIELDS = (
     "texture",
     "ncc",
     "ncc_min",
+    "ncc_fall",
     "constraint_distance_m",
     "check_distance_m",
     "image_pull_px",
@@ -218,7 +219,7 @@ _RULE_FIELDS = (
 )
 #: Of those, fields that tables written before they existed lack (read as NaN: not measured,
 #: which raises no issue, as the tracker then did).
-_LATER_FIELDS = ("check_sensitivity_m",)
+_LATER_FIELDS = ("check_sensitivity_m", "ncc_fall")
 
 
 def _split(column: pd.Series) -> list[tuple[str, ...]]:
@@ -236,6 +237,8 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
     frames = frames.assign(
         **{f"diag_{k}": np.nan for k in _LATER_FIELDS if f"diag_{k}" not in frames}
     )
+    if "diag_unconfirmed" not in frames:  # a later field too: no body in doubt
+        frames = frames.assign(diag_unconfirmed="")
     missing = [f"diag_{k}" for k in needed if f"diag_{k}" not in frames]
     if missing:
         raise GeoTrackError(
@@ -245,6 +248,7 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
     values = {k: frames[f"diag_{k}"].astype(float).to_numpy() for k in _RULE_FIELDS}
     events = [tuple(i for i in v if i not in RULE_ISSUES) for v in _split(frames["diag_issues"])]
     limits = _split(frames["diag_active_limits"])
+    unconfirmed = _split(frames["diag_unconfirmed"])
     alarm = np.empty(len(frames), bool)
     for i in range(len(frames)):
         d = FrameDiagnostics(
@@ -256,6 +260,7 @@ def rescore(frames: pd.DataFrame, options) -> np.ndarray:
             seconds=0.0,
             issues=events[i],
             active_limits=limits[i],
+            unconfirmed=unconfirmed[i],
             **{k: values[k][i] for k in _RULE_FIELDS if k != "constraint_distance_m"},
         )
         alarm[i] = frame_status(frame_issues(d, options)) is not FrameStatus.OK

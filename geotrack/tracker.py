@@ -215,6 +215,17 @@ class TrackerOptions:
         points, falls below this.
     degraded_ncc : float
         DEGRADED (``part_mismatch``) when one body's correlation falls below this.
+    ncc_fall_factor, ncc_level_floor : float
+        DEGRADED (``part_drop``) when one body's dissimilarity with its key (1 − its
+        correlation) exceeds ``ncc_fall_factor`` times its running level (an exponential
+        average over the frames before, at least ``ncc_level_floor``): a correlation that
+        fell far below what that body usually reaches, although it is still above
+        ``degraded_ncc`` (read only on a body seen by at least half its usual number of
+        points). A body re-keyed while suspect — since such a fall, or a correlation below
+        ``degraded_ncc``, it has not been measured matching its key — is DEGRADED
+        (``part_unconfirmed``) until the first frame's template confirms its new key.
+        ``ncc_fall_factor=inf`` turns the fall off (the suspicion then comes from
+        ``degraded_ncc`` alone).
     min_texture : float
         LOST (``no_texture``) when the mean image gradient at the model points falls below
         this fraction of the first frame's.
@@ -275,6 +286,8 @@ class TrackerOptions:
     depth_tolerance_m: float = 0.01
     lost_ncc: float = 0.5
     degraded_ncc: float = 0.5
+    ncc_fall_factor: float = 4.0
+    ncc_level_floor: float = 0.05
     min_texture: float = 0.1
     constraint_tolerance_m: float = 0.002
     conflict_px: float = 2.0
@@ -297,7 +310,7 @@ class TrackerOptions:
             elif f.name in positive_int:
                 if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                     raise GeoTrackError(f"TrackerOptions.{f.name} must be an int >= 1; got {v!r}")
-            elif f.name == "rekey_rotation_deg":
+            elif f.name in ("rekey_rotation_deg", "ncc_fall_factor"):
                 if not (isinstance(v, int | float) and v > 0):
                     raise GeoTrackError(
                         f"TrackerOptions.{f.name} must be a number > 0 (inf: never); got {v!r}"
@@ -380,6 +393,15 @@ ISSUES: dict[str, tuple[FrameStatus, str]] = {
     "no_texture": (FrameStatus.LOST, "no image gradient on the model (blank or flat frame)"),
     "photometric": (FrameStatus.LOST, "the image does not match the model's reference"),
     "part_mismatch": (FrameStatus.DEGRADED, "one body does not match its reference"),
+    "part_drop": (
+        FrameStatus.DEGRADED,
+        "one body's match with its reference fell far below its usual level",
+    ),
+    "part_unconfirmed": (
+        FrameStatus.DEGRADED,
+        "a body was re-keyed while its match had fallen, and the first frame has not"
+        " confirmed its new reference since",
+    ),
     "constraint_unsatisfied": (FrameStatus.DEGRADED, "a constrained site is off its locus"),
     "limit_vs_constraint": (
         FrameStatus.DEGRADED,
@@ -435,6 +457,8 @@ RULE_ISSUES = frozenset(
         "no_texture",
         "photometric",
         "part_mismatch",
+        "part_drop",
+        "part_unconfirmed",
         "unverified",
         "constraint_unsatisfied",
         "limit_vs_constraint",
@@ -470,6 +494,15 @@ class FrameDiagnostics:
         point-weighted mean over bodies (1 = perfect match, ~0 = unrelated)
     ncc_min : float, the lowest per-body correlation (bodies with enough points)
     ncc_min_body : str, the body it belongs to
+    ncc_fall : float, the largest per-body dissimilarity with its key (1 − correlation)
+        over that body's running level (``TrackerOptions.ncc_fall_factor``); NaN before a
+        level exists
+    ncc_fall_body : str, the body it belongs to
+    unconfirmed : tuple of str, bodies re-keyed while suspect (their correlation had
+        fallen, ``ncc_fall > ncc_fall_factor``, or was below ``degraded_ncc``, and they had
+        not been measured matching their key since) and not confirmed since by the first
+        frame (within ``anchor_rotation_deg`` of their first orientation, their
+        dissimilarity with its template within ``ncc_fall_factor`` of their level)
     inlier_fraction : float, points within the Huber threshold
     visible_fraction : float, points used / points of the first frame
     texture : float, mean image-gradient magnitude at the model points / the first frame's
@@ -520,6 +553,9 @@ class FrameDiagnostics:
     ncc: float = float("nan")
     ncc_min: float = float("nan")
     ncc_min_body: str = ""
+    ncc_fall: float = float("nan")
+    ncc_fall_body: str = ""
+    unconfirmed: tuple = ()
     inlier_fraction: float = float("nan")
     visible_fraction: float = float("nan")
     texture: float = float("nan")
@@ -627,6 +663,8 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
     ``no_texture``                ``texture < min_texture``
     ``photometric``               ``ncc < lost_ncc``
     ``part_mismatch``             otherwise ``ncc_min < degraded_ncc``
+    ``part_drop``                 otherwise ``ncc_fall > ncc_fall_factor``
+    ``part_unconfirmed``          ``unconfirmed`` is not empty
     ``unverified``                ``ncc`` is NaN: no body has enough textured reference
                                   points in view to be compared with the image
     ``constraint_unsatisfied``    ``constraint_distance_m > constraint_tolerance_m``
@@ -653,8 +691,12 @@ def frame_issues(d: FrameDiagnostics, options: TrackerOptions) -> tuple[str, ...
         issues.append("photometric")
     elif d.ncc_min < o.degraded_ncc:
         issues.append("part_mismatch")
+    elif d.ncc_fall > o.ncc_fall_factor:
+        issues.append("part_drop")
     elif math.isnan(d.ncc):
         issues.append("unverified")  # a wrong answer must not say OK for want of evidence
+    if d.unconfirmed:
+        issues.append("part_unconfirmed")
     if d.constraint_distance_m > o.constraint_tolerance_m:
         issues.append("constraint_unsatisfied")
         if d.active_limits:
@@ -781,6 +823,13 @@ class _View:
         self._view = None  # (qpos, render at qpos)
         self.anchor: _Template | None = None  # the first frame's template, never re-keyed
         self.anchor_rot = None
+        # per body, the running level of 1 − correlation with its key (NaN: none yet)
+        self.ncc_level = np.full(nbody, np.nan)
+        self.n_level = np.full(nbody, np.nan)  # and of its points compared
+        # bodies whose last measured correlation with their key had fallen (or was below
+        # degraded_ncc), and bodies re-keyed while so, not yet confirmed by the anchor
+        self.suspect = np.zeros(nbody, bool)
+        self.doubt = np.zeros(nbody, bool)
 
     def close(self) -> None:
         if self.renderer is not None:
@@ -1029,7 +1078,10 @@ class _View:
         rho = np.zeros(len(r))
         rho[ok] = _huber_weights(r[ok], opt.huber_k, opt.huber_min_sigma) if opt.robust else 1.0
         sw, valid, ncc_b = _body_ncc(T, e, b, ok, nbody)
+        fall = self.fall(valid, ncc_b, sw)
         anchor_sw, anchor_valid, anchor_ncc_b = self.anchor_evidence(stacks, q)
+        level = np.maximum(np.nan_to_num(self.ncc_level, nan=0.0), opt.ncc_level_floor)
+        confirmed = anchor_valid & (1.0 - anchor_ncc_b <= opt.ncc_fall_factor * level)
         return dict(
             anchor_sw=anchor_sw,
             anchor_valid=anchor_valid,
@@ -1044,9 +1096,32 @@ class _View:
             sw=sw,
             valid=valid,
             ncc_b=ncc_b,
+            fall=fall,
+            doubt=self.doubt & ~confirmed,
             mismatch=valid & (ncc_b < opt.degraded_ncc),
             sigma_r=_robust_scale(np.abs(r[ok]), opt.huber_min_sigma) if n_used else float("nan"),
         )
+
+    def fall(self, valid, ncc_b, n) -> np.ndarray:
+        """(nbody,) each body's dissimilarity with its key, 1 − ``ncc_b``, over its running
+        level (at least ``ncc_level_floor``), for the bodies seen by at least half their
+        usual number of points ``n`` (a body partly hidden correlates on the few points
+        left at its occluding edges: on the walk such falls came at right poses); NaN
+        for the others and for bodies not measured before."""
+        level = np.maximum(self.ncc_level, self.opt.ncc_level_floor)  # NaN stays NaN
+        seen = valid & (n >= 0.5 * self.n_level)
+        return np.where(seen, (1.0 - ncc_b) / level, np.nan)
+
+    def update_level(self, valid, ncc_b, fall, n) -> None:
+        """Fold this frame's correlations and point counts into the running levels, except
+        the correlations of the bodies whose correlation fell (a level must not learn a
+        loss); those, and the bodies below ``degraded_ncc``, are suspect until they are
+        measured matching their key again."""
+        opt = self.opt
+        fell = (fall > opt.ncc_fall_factor) | (ncc_b < opt.degraded_ncc)
+        self.suspect[valid] = fell[valid]
+        _fold(self.n_level, valid, n)
+        _fold(self.ncc_level, valid & ~fell, 1.0 - ncc_b)
 
     def anchor_evidence(self, stacks, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per body, the first frame's template against this frame at ``q`` (as
@@ -1063,6 +1138,17 @@ class _View:
         ok = vis & inside(uv, self.camera.width, self.camera.height) & (pc[:, 2] > 0)
         e = sample(stacks[0], np.where(ok[:, None], uv, 0.0))[:, 0]
         return _body_ncc(a.values[0], e, a.points.body, ok, self.body.model.nbody)
+
+
+#: weight of the newest frame in a body's running levels (about ten frames)
+_LEVEL_RATE = 0.1
+
+
+def _fold(level: np.ndarray, take: np.ndarray, value: np.ndarray) -> None:
+    """Exponential running average, in place: ``level[take]`` moves ``_LEVEL_RATE`` of the
+    way to ``value[take]`` (a NaN level starts at the value)."""
+    old, new = level[take], value[take]
+    level[take] = np.where(np.isnan(old), new, (1.0 - _LEVEL_RATE) * old + _LEVEL_RATE * new)
 
 
 def _body_ncc(T, e, b, ok, nbody):
@@ -1270,6 +1356,8 @@ class Tracker:
             ncc=fit["ncc"],
             ncc_min=fit["ncc_min"],
             ncc_min_body=fit["ncc_min_body"],
+            ncc_fall=fit["ncc_fall"],
+            ncc_fall_body=fit["ncc_fall_body"],
             anchor_ncc=fit.get("anchor_ncc", float("nan")),
             inlier_fraction=fit["inliers"],
             visible_fraction=fit["n_used"] / max(self._n_first, 1),
@@ -1285,9 +1373,14 @@ class Tracker:
             site_deviation_m=fit["site_deviation"],
             contacts=self.contacts.in_contact if self.contacts is not None else (),
             unseen=self._unseen(fit.get("seen")),
+            unconfirmed=fit["unconfirmed"],
         )
         issues = frame_issues(diag, opt)
         status = frame_status(issues)
+        if status is not FrameStatus.LOST:
+            for view, level, doubt in zip(self.views, fit["levels"], fit["doubt"], strict=True):
+                view.update_level(*level)
+                view.doubt = doubt.copy()
         rekeyed = []
         if opt.reference:
             healthy = status is not FrameStatus.LOST  # DEGRADED frames may re-key
@@ -1300,6 +1393,10 @@ class Tracker:
                     bodies = bodies | pulled
                 if bodies is not None and bodies.any():
                     tpl = view.rekey(tpl, stacks[k], q, q_pred, bodies)
+                    # a key taken while the body is suspect (its correlation fell, and it
+                    # has not been seen matching its key since) may hold a wrong pose: in
+                    # doubt until the first frame confirms it
+                    view.doubt |= bodies & view.suspect
                     rekeyed += [self._body_names[b] for b in np.flatnonzero(bodies)]
                 view.template = tpl
         for view, st in zip(self.views, stacks, strict=True):
@@ -1669,6 +1766,8 @@ class Tracker:
             ncc=float("nan"),
             ncc_min=float("nan"),
             ncc_min_body="",
+            ncc_fall=float("nan"),
+            ncc_fall_body="",
             inliers=float("nan"),
             texture=float("nan"),
             pull_px=float("nan"),
@@ -1676,6 +1775,9 @@ class Tracker:
             pull_off_by_site=(),
             active_limits=(),
             mismatch=[np.zeros(nbody, bool) for _ in self.views],
+            levels=[(np.zeros(nbody, bool),) + (np.full(nbody, np.nan),) * 3] * len(self.views),
+            doubt=[view.doubt for view in self.views],
+            unconfirmed=(),
             sensitivity=float("nan"),
             site_sensitivity=float("nan"),
             check_sensitivity=float("nan"),
@@ -1702,12 +1804,18 @@ class Tracker:
         valid = np.concatenate([p["valid"] for p in parts])
         sw = np.concatenate([p["sw"] for p in parts])
         ncc_b = np.concatenate([p["ncc_b"] for p in parts])
+        fall = np.concatenate([p["fall"] for p in parts])
         if valid.any():
             ncc = float(np.sum(ncc_b[valid] * sw[valid]) / np.sum(sw[valid]))
             worst = int(np.nanargmin(ncc_b))
             ncc_min, ncc_min_body = float(ncc_b[worst]), self._body_names[worst % nbody]
         else:
             ncc, ncc_min, ncc_min_body = float("nan"), float("nan"), ""
+        if np.isfinite(fall).any():
+            worst = int(np.nanargmax(fall))
+            ncc_fall, ncc_fall_body = float(fall[worst]), self._body_names[worst % nbody]
+        else:
+            ncc_fall, ncc_fall_body = float("nan"), ""
         av = np.concatenate([p["anchor_valid"] for p in parts])
         asw = np.concatenate([p["anchor_sw"] for p in parts])
         anc = np.concatenate([p["anchor_ncc_b"] for p in parts])
@@ -1727,6 +1835,13 @@ class Tracker:
             ncc=ncc if n_used else 0.0,
             ncc_min=ncc_min,
             ncc_min_body=ncc_min_body,
+            ncc_fall=ncc_fall,
+            ncc_fall_body=ncc_fall_body,
+            levels=[(p["valid"], p["ncc_b"], p["fall"], p["sw"]) for p in parts],
+            doubt=[p["doubt"] for p in parts],
+            unconfirmed=tuple(
+                self._body_names[b] for b in np.flatnonzero(np.any([p["doubt"] for p in parts], 0))
+            ),
             anchor_ncc=anchor_ncc,
             mismatch=[p["mismatch"] for p in parts],
             pull_px=pull,

@@ -201,6 +201,37 @@ def test_the_true_schedule_holds_the_walks_that_a_far_switch_on_lost(seed, bar_m
     assert r.summary["mpjpe_mm"] <= bar_mm
 
 
+@pytest.mark.slow
+def test_the_swinging_foot_that_took_a_wrong_key_is_not_ok():
+    """Regression bar, walk dev seed 2, 90 frames, the true schedule: at frames 72-73 the
+    right foot's correlation with its key fell from its usual 0.99 to 0.66 and 0.58 (above
+    ``degraded_ncc``), the foot was re-keyed 30 mm off, and from frame 74 it matched its
+    wrong key again, 30-51 mm off with status OK. Measured 2026-12-24: with the fall test
+    (``ncc_fall_factor``) all 17 frames over 20 mm are flagged (72-73 ``part_drop``, then
+    ``part_unconfirmed``, 16 of them: the anchor never confirms the new key), and 10 of
+    the 71 frames within 5 mm, as without it; with ``ncc_fall_factor=inf`` 4 of the 17.
+    Bars: 16 of the 17, at most 15 alarms on good frames, 10 ``part_unconfirmed``."""
+    import math
+
+    import sim_scenes
+    from experiments.robustness import detector_table
+    from experiments.runner import run_method
+
+    seq = sim_scenes.render("walk", seed=2, n_frames=90)
+    got = {}
+    for name, changes in (("default", None), ("off", {"ncc_fall_factor": math.inf})):
+        r = run_method(seq, "constrained", options_overrides=changes, progress=False)
+        t = detector_table(r.frames.assign(variant=name)).iloc[0]
+        got[name] = (t["bad"], t["alarms_on_bad"], t["alarms_on_good"])
+        if name == "default":
+            issues = r.frames.loc[r.frames["site_err_mm"] > 20, "diag_issues"].fillna("")
+    n_bad, flagged, false_alarms = got["default"]
+    assert n_bad >= 15  # the error itself (measured 17 frames)
+    assert flagged >= n_bad - 1 and false_alarms <= 15
+    assert issues.str.contains("part_unconfirmed").sum() >= 10
+    assert got["off"][1] <= n_bad // 2  # the rule is what flags them (measured 4)
+
+
 def test_options_change_every_tracker_of_the_contacts_study(tmp_path, monkeypatch, capsys):
     """``python -m experiments.contacts --options FILE``: the fields reach every tracker's
     run and the CSV says which were changed; a bad file is one line before any render."""

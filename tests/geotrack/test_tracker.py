@@ -3,6 +3,7 @@
 import dataclasses
 import inspect
 import logging
+import math
 
 import numpy as np
 import pytest
@@ -500,6 +501,82 @@ def test_a_frame_without_evidence_is_not_ok():
     assert frame_issues(diag(0.3, float("nan")), opt) == ("photometric",)
 
 
+def test_a_body_whose_correlation_falls_below_its_level_is_flagged(arm, arm_camera, arm_clip):
+    # Each body's running level of 1 - correlation with its key is learnt from the frames
+    # it matches; a correlation that falls far below it (although above degraded_ncc), on
+    # a body seen by at least half its usual points, is part_drop and is not learnt. A
+    # body re-keyed in such a frame is in doubt (part_unconfirmed) until the first frame
+    # confirms it.
+    from geotrack.tracker import FrameDiagnostics, FrameStatus, frame_issues
+
+    frames, truth = arm_clip
+    tracker = geotrack.Tracker(arm_camera, arm, truth[0])
+    for frame in frames[:6]:
+        d = tracker.step(frame).diagnostics
+        assert not {"part_drop", "part_unconfirmed"} & set(d.issues)
+    view = tracker.views[0]
+    moving = np.flatnonzero(np.isfinite(view.ncc_level))
+    assert len(moving) == 3  # measured levels 1.6e-4 to 6.3e-4 on this pure-albedo clip
+    assert view.ncc_level[moving].max() < 0.01
+    valid = np.isfinite(view.ncc_level)
+    n = view.n_level.copy()
+    ncc_b = np.where(valid, 0.99, np.nan)
+    hand = moving[-1]
+    ncc_b[hand] = 0.7  # 1 - 0.7 = 0.3 > 4 x the floor of 0.05
+    fall = view.fall(valid, ncc_b, n)
+    assert fall[hand] == pytest.approx(0.3 / 0.05)
+    assert np.all(fall[moving[:-1]] < 1.0)
+    hidden = n.copy()
+    hidden[hand] = 0.4 * n[hand]  # partly hidden: its correlation is not read
+    assert np.isnan(view.fall(valid, ncc_b, hidden)[hand])
+    before = view.ncc_level.copy()
+    view.update_level(valid, ncc_b, fall, n)
+    assert view.ncc_level[hand] == before[hand]  # a fall is not learnt
+    assert view.suspect[hand] and not view.suspect[others := moving[:-1]].any()
+    unseen = valid.copy()
+    unseen[hand] = False
+    view.update_level(unseen, ncc_b, fall, n)  # the hand not measured: still suspect
+    assert view.suspect[hand] and view.ncc_level[hand] == before[hand]
+    np.testing.assert_allclose(
+        view.ncc_level[others], 0.81 * before[others] + 0.19 * 0.01, rtol=1e-12
+    )  # folded twice
+    # a body in doubt: the first frame confirms the lower arm (23 deg from its first
+    # orientation at frame 6, within anchor_rotation_deg; the hand is 42 deg away)
+    view.doubt[moving[1]] = True
+    d = tracker.step(frames[6]).diagnostics
+    assert d.unconfirmed == () and not view.doubt.any()
+    tracker.close()
+    never = geotrack.Tracker(arm_camera, arm, truth[0], options=O(anchor_rotation_deg=0.0))
+    for frame in frames[:3]:
+        never.step(frame)
+    never.views[0].doubt[hand] = True
+    d = never.step(frames[3]).diagnostics  # no anchor comparison: the doubt stays
+    assert d.unconfirmed == ("hand",) and d.issues == ("part_unconfirmed",)
+    assert d.status is FrameStatus.DEGRADED
+    never.close()
+
+    def issues(ncc_fall, **opt):
+        d = FrameDiagnostics(
+            iterations=5,
+            residual=0.01,
+            n_points=500,
+            constraint_distance_m=float("nan"),
+            status=FrameStatus.OK,
+            seconds=0.0,
+            ncc=0.95,
+            ncc_min=0.7,
+            ncc_fall=ncc_fall,
+            visible_fraction=0.9,
+            texture=1.0,
+        )
+        return frame_issues(d, O(**opt))
+
+    assert issues(6.0) == ("part_drop",)
+    assert issues(3.0) == () and issues(float("nan")) == ()
+    assert issues(6.0, ncc_fall_factor=math.inf) == ()
+    assert issues(6.0, degraded_ncc=0.8) == ("part_mismatch",)  # the stronger of the two
+
+
 def test_the_anchor_compares_with_the_first_frame_and_sees_a_wrong_pose(arm, arm_camera, arm_clip):
     frames, truth = arm_clip
     res = geotrack.track(frames, arm_camera, arm, truth[0])
@@ -556,7 +633,12 @@ def test_rule_issues_are_the_issues_frame_issues_derives():
         )
         return set(frame_issues(d, opt)) - {"constraint_far_at_q0"}
 
-    derived = issues(ncc=0.0) | issues(ncc=0.9, ncc_min=0.0) | issues()  # NaN ncc: unverified
+    derived = (
+        issues(ncc=0.0)
+        | issues(ncc=0.9, ncc_min=0.0)
+        | issues(ncc=0.9, ncc_min=0.9, ncc_fall=100.0, unconfirmed=("hand",))
+        | issues()  # NaN ncc: unverified
+    )
     assert derived == RULE_ISSUES
     assert RULE_ISSUES <= set(ISSUES) and "constraint_far_at_q0" not in RULE_ISSUES
 
