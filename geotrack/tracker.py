@@ -498,10 +498,10 @@ class FrameDiagnostics:
         over that body's running level (``TrackerOptions.ncc_fall_factor``); NaN before a
         level exists
     ncc_fall_body : str, the body it belongs to
-    unconfirmed : tuple of str, bodies re-keyed while suspect (their correlation had
-        fallen, ``ncc_fall > ncc_fall_factor``, or was below ``degraded_ncc``, and they had
-        not been measured matching their key since) and not confirmed since by the first
-        frame (within ``anchor_rotation_deg`` of their first orientation, their
+    unconfirmed : tuple of str, bodies in view re-keyed while suspect (their correlation
+        had fallen, ``ncc_fall > ncc_fall_factor``, or was below ``degraded_ncc``, and they
+        had not been measured matching their key since) and not confirmed since by the
+        first frame (within ``anchor_rotation_deg`` of their first orientation, their
         dissimilarity with its template within ``ncc_fall_factor`` of their level)
     inlier_fraction : float, points within the Huber threshold
     visible_fraction : float, points used / points of the first frame
@@ -1839,8 +1839,10 @@ class Tracker:
             ncc_fall_body=ncc_fall_body,
             levels=[(p["valid"], p["ncc_b"], p["fall"], p["sw"]) for p in parts],
             doubt=[p["doubt"] for p in parts],
+            # a body in doubt counts while it is seen: hidden, nothing could confirm it
             unconfirmed=tuple(
-                self._body_names[b] for b in np.flatnonzero(np.any([p["doubt"] for p in parts], 0))
+                self._body_names[b]
+                for b in np.flatnonzero(np.any([p["doubt"] & p["valid"] for p in parts], 0))
             ),
             anchor_ncc=anchor_ncc,
             mismatch=[p["mismatch"] for p in parts],

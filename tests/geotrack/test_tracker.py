@@ -550,6 +550,7 @@ def test_a_body_whose_correlation_falls_below_its_level_is_flagged(arm, arm_came
     for frame in frames[:3]:
         never.step(frame)
     never.views[0].doubt[hand] = True
+    never.views[0].doubt[0] = True  # the world body is never seen: its doubt does not count
     d = never.step(frames[3]).diagnostics  # no anchor comparison: the doubt stays
     assert d.unconfirmed == ("hand",) and d.issues == ("part_unconfirmed",)
     assert d.status is FrameStatus.DEGRADED
