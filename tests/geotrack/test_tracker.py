@@ -474,24 +474,30 @@ def test_a_check_holds_only_while_its_schedule_is_on(arm, arm_camera, circle_cli
         )
 
 
+def _evidence(**fields):
+    """The diagnostics of a well-tracked frame, with ``fields`` changed."""
+    from geotrack.tracker import FrameDiagnostics, FrameStatus
+
+    base = dict(
+        iterations=5,
+        residual=0.01,
+        n_points=500,
+        constraint_distance_m=float("nan"),
+        status=FrameStatus.OK,
+        seconds=0.0,
+        visible_fraction=0.9,
+        texture=1.0,
+    )
+    return FrameDiagnostics(**{**base, **fields})
+
+
 def test_a_frame_without_evidence_is_not_ok():
     # No body with enough textured reference points in view: the correlation is NaN and
     # the pose cannot be checked against the image, so the frame must not say OK.
-    from geotrack.tracker import FrameDiagnostics, FrameStatus, frame_issues, frame_status
+    from geotrack.tracker import FrameStatus, frame_issues, frame_status
 
     def diag(ncc, ncc_min):
-        return FrameDiagnostics(
-            iterations=5,
-            residual=0.01,
-            n_points=500,
-            constraint_distance_m=float("nan"),
-            status=FrameStatus.OK,
-            seconds=0.0,
-            ncc=ncc,
-            ncc_min=ncc_min,
-            visible_fraction=0.9,
-            texture=1.0,
-        )
+        return _evidence(ncc=ncc, ncc_min=ncc_min)
 
     opt = geotrack.TrackerOptions()
     assert frame_issues(diag(0.95, 0.9), opt) == ()
@@ -507,7 +513,7 @@ def test_a_body_whose_correlation_falls_below_its_level_is_flagged(arm, arm_came
     # a body seen by at least half its usual points, is part_drop and is not learnt. A
     # body re-keyed in such a frame is in doubt (part_unconfirmed) until the first frame
     # confirms it.
-    from geotrack.tracker import FrameDiagnostics, FrameStatus, frame_issues
+    from geotrack.tracker import FrameStatus, frame_issues
 
     frames, truth = arm_clip
     tracker = geotrack.Tracker(arm_camera, arm, truth[0])
@@ -557,20 +563,7 @@ def test_a_body_whose_correlation_falls_below_its_level_is_flagged(arm, arm_came
     never.close()
 
     def issues(ncc_fall, **opt):
-        d = FrameDiagnostics(
-            iterations=5,
-            residual=0.01,
-            n_points=500,
-            constraint_distance_m=float("nan"),
-            status=FrameStatus.OK,
-            seconds=0.0,
-            ncc=0.95,
-            ncc_min=0.7,
-            ncc_fall=ncc_fall,
-            visible_fraction=0.9,
-            texture=1.0,
-        )
-        return frame_issues(d, O(**opt))
+        return frame_issues(_evidence(ncc=0.95, ncc_min=0.7, ncc_fall=ncc_fall), O(**opt))
 
     assert issues(6.0) == ("part_drop",)
     assert issues(3.0) == () and issues(float("nan")) == ()
