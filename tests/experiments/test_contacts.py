@@ -207,9 +207,9 @@ def test_the_swinging_foot_that_took_a_wrong_key_is_not_ok():
     right foot's correlation with its key fell from its usual 0.99 to 0.66 and 0.58 (above
     ``degraded_ncc``), the foot was re-keyed 30 mm off, and from frame 74 it matched its
     wrong key again, 30-51 mm off with status OK. Measured 2026-12-24: with the fall test
-    (``ncc_fall_factor``) all 17 frames over 20 mm are flagged (72-73 ``part_drop``, then
-    ``part_unconfirmed``, 16 of them: the anchor never confirms the new key), and 10 of
-    the 71 frames within 5 mm, as without it; with ``ncc_fall_factor=inf`` 4 of the 17.
+    (``ncc_fall_factor``) all 17 frames over 20 mm (73-89) are flagged (73 ``part_drop``,
+    then 16 ``part_unconfirmed``: the anchor never confirms the new key), and 10 of the 71
+    frames within 5 mm, as without it; with ``ncc_fall_factor=inf`` 4 of the 17.
     Bars: 16 of the 17, at most 15 alarms on good frames, 10 ``part_unconfirmed``."""
     import math
 
