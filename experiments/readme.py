@@ -13,6 +13,11 @@ NAME                 table
                      detector's confusion table (NAME a scene or ``all``)
 ``sweep-NAME``       ``results/ablations/robustness_NAME_detector_sweep.csv``: recall
                      and false alarms per bound of ``weakly_determined``
+``groups-NAME``      ``results/ablations/robustness_NAME_detector_groups.csv``: the
+                     detector per scene, method and resolution
+``SUB.detector-NAME``  the same three from a matrix written to ``results/ablations/SUB``
+``SUB.sweep-NAME``   (``--out results/ablations/SUB``), e.g.
+``SUB.groups-NAME``  ``robustness_test.groups-all``
 ``DIR-detector``     ``results/DIR/detector.csv``: the loss detector of a benchmark run
                      (per scene and method; e.g. ``benchmark_detector-detector``)
 ===================  ================================================================
@@ -89,20 +94,25 @@ def render_block(name: str, results: Path) -> str:
             f"python -m experiments.run benchmark --out results/{where}",
         )
         return robustness.detector_markdown(table, "run")
+    sub, _, short = name.rpartition(".")
+    where = results / "ablations" / sub
     for prefix, suffix, markdown in (
         ("detector-", "detector", robustness.detector_markdown),
         ("sweep-", "detector_sweep", robustness.sweep_markdown),
+        ("groups-", "detector_groups", lambda t: robustness.detector_markdown(t, "group")),
     ):
-        if name.startswith(prefix):
-            which = name[len(prefix) :]
+        if short.startswith(prefix):
+            which = short[len(prefix) :]
+            out = f" --out results/ablations/{sub}" if sub else ""
             table = _read(
-                results / "ablations" / f"robustness_{which}_{suffix}.csv",
-                f"python -m experiments.run ablate robustness {which}",
+                where / f"robustness_{which}_{suffix}.csv",
+                f"python -m experiments.run ablate robustness {which}{out}",
             )
             return markdown(table)
     raise ValueError(
         f"unknown README block {name!r}; blocks are SCENE-table, leaderboard-SCENE, "
-        "detector-NAME, sweep-NAME, DIR-detector"
+        "detector-NAME, sweep-NAME, groups-NAME (each also SUB.detector-NAME ...), "
+        "DIR-detector"
     )
 
 

@@ -16,6 +16,8 @@ Outputs in the output directory (``results/ablations/`` by default):
   of every run (regenerated, not committed);
 - ``robustness_<scene>_detector.csv`` / ``.md``: the loss detector's confusion table from
   those frames (also ``robustness_all_detector.*`` over every scene of the command);
+- ``robustness_<scene>_detector_groups.csv``: the same per scene, method and resolution
+  (and variant, :func:`detector_groups`; also in the ``.md``);
 - ``robustness_<scene>_detector_sweep.csv`` / ``.png``: the same frames re-scored with other
   bounds of ``weakly_determined`` (:func:`detector_sweep`), the trade-off a user makes when
   setting ``TrackerOptions.max_sensitivity_m``;
@@ -65,6 +67,7 @@ __all__ = [
     "Cell",
     "cells",
     "detector_table",
+    "detector_groups",
     "detector_sweep",
     "bound_calibration",
     "rescore",
@@ -399,6 +402,27 @@ def sweep_figure(sweep: pd.DataFrame, name: str, by: str = "scene"):
     return fig
 
 
+def detector_groups(frames: pd.DataFrame) -> pd.DataFrame:
+    """:func:`detector_table` per scene, method and resolution, e.g. ``"ski constrained
+    640x480"`` (prefixed by the variant, ``"default: ..."``, when the frames hold several);
+    its last row is over all the frames."""
+    group = (
+        frames["scene"].astype(str)
+        + " "
+        + frames["method"].astype(str)
+        + " "
+        + frames["width"].astype(str)
+        + "x"
+        + frames["height"].astype(str)
+    )
+    keys = ["scene", "method", "width"]
+    if "variant" in frames and frames["variant"].nunique() > 1:
+        group = frames["variant"].astype(str) + ": " + group
+        keys = ["variant", *keys]
+    ordered = frames.assign(group=group).sort_values(keys, kind="stable")
+    return detector_table(ordered, by="group")
+
+
 def detector_markdown(table: pd.DataFrame, by: str = "variant") -> str:
     """The confusion table as markdown (the README includes it)."""
 
@@ -431,7 +455,12 @@ def detector_note() -> str:
 def _write_detector(out: Path, name: str, frames: pd.DataFrame) -> None:
     table = detector_table(frames)
     write_csv(out / f"robustness_{name}_detector.csv", table, float_format="%.6g")
-    write_text(out / f"robustness_{name}_detector.md", detector_note() + detector_markdown(table))
+    text = detector_note() + detector_markdown(table)
+    if {"scene", "method", "width", "height"} <= set(frames):
+        groups = detector_groups(frames)
+        write_csv(out / f"robustness_{name}_detector_groups.csv", groups, float_format="%.6g")
+        text += "\nPer scene, method and resolution:\n\n" + detector_markdown(groups, "group")
+    write_text(out / f"robustness_{name}_detector.md", text)
     mine = frames[frames["variant"] == DEFAULT_VARIANT] if "variant" in frames else frames
     if mine.empty or "diag_sensitivity_m" not in mine:
         return

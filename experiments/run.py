@@ -10,7 +10,7 @@ Usage::
     python -m experiments.run ablate weights|noise|shading|speed|components|rounds ski|door|all
         [same options] [--seeds 0-2]
     python -m experiments.run ablate robustness ski|door|all [--seeds 0-4] [--cells PATTERNS]
-        [--frames N] [--workers N | --scheduler ...]
+        [--variants a,b] [--frames N] [--workers N | --scheduler ...]
 
 Outputs go to ``--out`` or under ``./results/`` of the current directory: ``<scene>/`` gets
 the files listed in :mod:`experiments.report` (plus SHA256SUMS of the trajectories);
@@ -355,6 +355,12 @@ def parser() -> argparse.ArgumentParser:
         help="ablate robustness: comma-separated cell names or shell patterns, "
         "e.g. '640x480_*' (default all 24)",
     )
+    p.add_argument(
+        "--variants",
+        default=None,
+        help="ablate robustness: comma-separated tracker variants (default all: "
+        "default, old-default, reference-off)",
+    )
     p.add_argument("--width", type=positive_int, default=None, help="image width, px")
     p.add_argument("--height", type=positive_int, default=None, help="image height, px")
     p.add_argument(
@@ -475,6 +481,10 @@ def _check(args) -> list[str] | None:
                 f"--scheduler needs an address like tcp://127.0.0.1:8786; got {args.scheduler!r}"
             )
     if args.target[:2] == ["ablate", "robustness"]:
+        if args.variants is not None:
+            from experiments.robustness import VARIANTS
+
+            _names(args.variants, list(VARIANTS), "--variants", "variant")
         given = [
             o
             for o, v in (
@@ -489,8 +499,9 @@ def _check(args) -> list[str] | None:
                 f"ablate robustness sets resolution, shading and noise per cell; drop "
                 f"{', '.join(given)} and choose cells with --cells"
             )
-    elif args.cells is not None:
-        raise UsageError("--cells is for 'ablate robustness' only")
+    elif args.cells is not None or args.variants is not None:
+        option = "--cells" if args.cells is not None else "--variants"
+        raise UsageError(f"{option} is for 'ablate robustness' only")
     ablate_all = args.target[0] == "ablate" and args.target[2:] == ["all"]
     if args.scenes is not None and args.target[0] != "benchmark" and not ablate_all:
         raise UsageError(
@@ -597,10 +608,14 @@ def _run(args, methods, kind, scenes, outs) -> int:
             **execution,
         )
         if kind == "robustness":
-            from experiments.robustness import run_robustness
+            from experiments.robustness import VARIANTS, run_robustness
 
             cells = args.cells.split(",") if args.cells else None
-            for path in run_robustness(scenes, cells_patterns=cells, **sweep):
+            variants = None
+            if args.variants:
+                names = _names(args.variants, list(VARIANTS), "--variants", "variant")
+                variants = {v: VARIANTS[v] for v in names}
+            for path in run_robustness(scenes, cells_patterns=cells, variants=variants, **sweep):
                 print(f"robustness matrix: {path}")
             return 0
         for scene in scenes:

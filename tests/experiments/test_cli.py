@@ -47,6 +47,12 @@ _BARS_ON = pytest.mark.skipif(
         (["benchmark", "--workers", "2", "--scheduler", "tcp://h:1"], "not both"),
         (["benchmark", "--scheduler", "localhost"], "--scheduler needs an address like tcp://"),
         (["ski", "--cells", "640x480_*"], "--cells is for 'ablate robustness' only"),
+        (["ski", "--variants", "default"], "--variants is for 'ablate robustness' only"),
+        (
+            ["ablate", "robustness", "ski", "--variants", "default,newest"],
+            "unknown variant(s) ['newest'] in --variants; valid: default, old-default, "
+            "reference-off",
+        ),
         (["ablate", "robustness", "door", "--noise", "5"], "drop --noise"),
         (["ablate", "robustness", "door", "--cells", "99x1_*"], "match no cell"),
     ],

@@ -73,3 +73,27 @@ def test_a_benchmark_detector_block_reads_that_runs_table(tmp_path):
     assert "| door gradient | 3 | 1 | 2 | 100.0 % (1/1) | 0.0 % (0/2) |" in body
     with pytest.raises(FileNotFoundError, match="--out results/other"):
         readme.render_block("other-detector", tmp_path)
+
+
+def test_a_matrix_block_reads_its_subdirectory(tmp_path):
+    from experiments import robustness
+
+    frames = pd.DataFrame(
+        {
+            "scene": "ski",
+            "method": "constrained",
+            "width": 640,
+            "height": 480,
+            "frame": [1, 2],
+            "status": ["DEGRADED", "DEGRADED"],
+            "site_err_mm": [30.0, 1.0],
+            "mpjpe_mm": [1.0, 1.0],
+        }
+    )
+    (tmp_path / "ablations" / "test_seeds").mkdir(parents=True)
+    path = tmp_path / "ablations" / "test_seeds" / "robustness_all_detector_groups.csv"
+    robustness.detector_groups(frames).to_csv(path, index=False)
+    body = readme.render_block("test_seeds.groups-all", tmp_path)
+    assert "| ski constrained 640x480 | 2 | 1 | 1 | 100.0 % (1/1) | 100.0 % (1/1) |" in body
+    with pytest.raises(FileNotFoundError, match="all --out results/ablations/other"):
+        readme.render_block("other.detector-all", tmp_path)

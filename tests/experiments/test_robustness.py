@@ -96,6 +96,35 @@ def test_detector_counts_alarms_on_bad_and_on_good_frames():
     assert "| default | 8 | 4 | 3 | 75.0 % (3/4) | 33.3 % (1/3) |" in md
 
 
+def test_detector_groups_split_the_default_by_scene_method_and_resolution():
+    def run(scene, method, width, site, status, variant="default"):
+        f = _frames(site, [1.0] * len(site), status, variant=variant)
+        return f.assign(scene=scene, method=method, width=width, height=width * 3 // 4)
+
+    frames = pd.concat(
+        [
+            run("ski", "gradient", 640, [30.0, 1.0], ["DEGRADED", "DEGRADED"]),
+            run("door", "gradient", 640, [1.0, 1.0], ["OK", "OK"]),
+            run("door", "gradient", 320, [30.0, 30.0], ["LOST", "OK"]),
+        ]
+    )
+    table = robustness.detector_groups(frames)
+    assert list(table["group"]) == [
+        "door gradient 320x240",
+        "door gradient 640x480",
+        "ski gradient 640x480",
+        "all",
+    ]
+    t = table.set_index("group")
+    assert t.loc["door gradient 320x240", "recall"] == 0.5
+    assert t.loc["ski gradient 640x480", "false_alarm_rate"] == 1.0
+    assert (t.loc["all", "frames"], t.loc["all", "bad"], t.loc["all", "good"]) == (6, 3, 3)
+    other = run("door", "gradient", 320, [1.0], ["DEGRADED"], variant="other")
+    both = robustness.detector_groups(pd.concat([frames, other])).set_index("group")
+    assert both.loc["other: door gradient 320x240", "false_alarm_rate"] == 1.0
+    assert both.loc["default: door gradient 320x240", "recall"] == 0.5
+
+
 def test_frame_zero_is_not_scored():
     frames = _frames([30.0, 1.0], [1.0, 1.0], ["OK", "OK"])
     frames["frame"] = [0, 1]
@@ -139,6 +168,10 @@ def test_matrix_subset_writes_tables_heatmap_frames_and_detector(
     # oracle-shift: 10 mm site error is neither bad nor good; oracle-truth frames are good
     assert det["bad"].sum() == 0 and det.iloc[-1]["alarms_on_good"] == 0
     assert "| all |" in (tmp_path / "robustness_synthetic_detector.md").read_text()
+    groups = pd.read_csv(tmp_path / "robustness_synthetic_detector_groups.csv")
+    names = [f"{v}: synthetic {m} 320x240" for v in variants for m in sorted(oracles)]
+    assert list(groups["group"]) == [*names, "all"]
+    assert groups.iloc[-1]["frames"] == len(runs) * 5  # frame 0 is not scored
     assert (tmp_path / "robustness_synthetic.png").stat().st_size > 1000
     assert not list(tmp_path.glob(".*"))
 
