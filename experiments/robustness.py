@@ -658,11 +658,9 @@ def write_outputs(out, by_scene: dict, record: dict | None = None) -> list[Path]
             agg = aggregate(runs, KEYS, METRICS)
             agg.insert(0, "scene", scene)
             write_csv(tmp / f"robustness_{scene}.csv", agg, float_format="%.6g")
-            write_csv(
-                tmp / f"robustness_{scene}_criterion.csv",
-                criterion_table(agg),
-                float_format="%.6g",
-            )
+            criterion = criterion_table(agg)
+            if not criterion.empty:  # one variant alone: nothing to compare
+                write_csv(tmp / f"robustness_{scene}_criterion.csv", criterion, float_format="%.6g")
             write_csv(
                 tmp / f"robustness_{scene}_frames.csv.gz",
                 frames,
