@@ -315,5 +315,11 @@ def add_noise(frames: np.ndarray, sigma: float, rng: np.random.Generator) -> np.
     """Frames (T, H, W, 3) uint8 plus Gaussian noise of std ``sigma`` grey levels, rounded."""
     if sigma == 0:
         return frames
-    noisy = frames.astype(np.float32) + rng.normal(0.0, sigma, frames.shape).astype(np.float32)
-    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+    # One frame at a time: the whole clip's float64 draw at once would be 8 bytes per
+    # colour sample (10 GB of a worker's memory for 140 frames at 1280x960). The generator
+    # gives the same values in chunks as in one draw, so the frames are the same.
+    out = np.empty_like(frames, dtype=np.uint8)
+    for t, frame in enumerate(frames):
+        noisy = frame.astype(np.float32) + rng.normal(0.0, sigma, frame.shape).astype(np.float32)
+        out[t] = np.clip(np.rint(noisy), 0, 255)
+    return out

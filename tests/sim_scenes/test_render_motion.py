@@ -93,6 +93,21 @@ def test_noise_is_seeded_with_the_requested_sigma():
     assert abs(diff.std() - np.hypot(4.0, np.sqrt(1 / 12))) < 0.2
 
 
+def test_noise_drawn_frame_by_frame_is_the_whole_clip_draw():
+    # add_noise draws one frame at a time (memory); the frames must be those of one draw
+    # for the whole clip, so that noisy renders and results made before stay the same
+    from sim_scenes._render import add_noise
+
+    frames = np.random.default_rng(0).integers(0, 256, (3, 6, 8, 3), dtype=np.uint8)
+    whole = frames.astype(np.float32) + np.random.default_rng([7, 0x5EED]).normal(
+        0.0, 5.0, frames.shape
+    ).astype(np.float32)
+    expected = np.clip(np.rint(whole), 0, 255).astype(np.uint8)
+    got = add_noise(frames, 5.0, np.random.default_rng([7, 0x5EED]))
+    assert got.dtype == np.uint8 and np.array_equal(got, expected)
+    assert (got == 0).any() and (got == 255).any()  # the clipping is exercised
+
+
 def test_a_fractional_noise_sigma_is_warned_about(caplog):
     # 0.02 meant as "2 %" is 0.02 grey levels: it rounds away in uint8 frames
     with caplog.at_level("WARNING", logger="sim_scenes._scene"):
