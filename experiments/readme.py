@@ -4,23 +4,24 @@
 under ``results/``; ``--check`` only compares and exits 1 if a block differs (a test runs
 the check). A block is the text between ``<!-- NAME -->`` and ``<!-- /NAME -->``:
 
-===================  ================================================================
-NAME                 table
-===================  ================================================================
-``SCENE-table``      ``results/SCENE/summary.csv``: one row per method (seed-0 run)
-``leaderboard-SCENE`` ``results/benchmark/leaderboard.csv``: medians over seeds [interval]
-``detector-NAME``    ``results/ablations/robustness_NAME_detector.csv``: the loss
-                     detector's confusion table (NAME a scene or ``all``)
-``sweep-NAME``       ``results/ablations/robustness_NAME_detector_sweep.csv``: recall
-                     and false alarms per bound of ``weakly_determined``
-``groups-NAME``      ``results/ablations/robustness_NAME_detector_groups.csv``: the
-                     detector per scene, method and resolution
-``SUB.detector-NAME``  the same three from a matrix written to ``results/ablations/SUB``
-``SUB.sweep-NAME``   (``--out results/ablations/SUB``), e.g.
-``SUB.groups-NAME``  ``robustness_test.groups-all``
-``DIR-detector``     ``results/DIR/detector.csv``: the loss detector of a benchmark run
-                     (per scene and method; e.g. ``benchmark_detector-detector``)
-===================  ================================================================
+======================  ==================================================================
+NAME                    table
+======================  ==================================================================
+``SCENE-table``         ``results/SCENE/summary.csv``: one row per method (seed-0 run)
+``leaderboard-SCENE``   ``results/benchmark/leaderboard.csv``: medians over seeds [interval]
+``detector-NAME``       ``results/ablations/robustness_NAME_detector.csv``: the loss
+                        detector's confusion table (NAME a scene or ``all``)
+``sweep-NAME``          ``results/ablations/robustness_NAME_detector_sweep.csv``: recall
+                        and false alarms per bound of ``weakly_determined``
+``groups-NAME``         ``results/ablations/robustness_NAME_detector_groups.csv``: the
+                        detector per scene, method and resolution
+``SUB.detector-NAME``   the same three from a matrix written with ``--out
+                        results/ablations/SUB``, e.g. ``robustness_test.groups-door``
+``SUB.sweep-NAME``
+``SUB.groups-NAME``
+``DIR-detector``        ``results/DIR/detector.csv``: the loss detector of a benchmark run
+                        (per scene and method; e.g. ``benchmark_detector-detector``)
+======================  ==================================================================
 """
 
 from __future__ import annotations
