@@ -254,6 +254,17 @@ class TrackerOptions:
     anchor_rotation_deg : float
         ``FrameDiagnostics.anchor_ncc`` compares a body with the first frame while it is
         within this angle of its first-frame orientation.
+    noise_from_background : bool
+        Take the camera's white noise out of the bound of ``weakly_determined``: the
+        noise in the residual is estimated from the pixels the model does not cover
+        (``FrameDiagnostics.noise``: the change of those pixels since the last frame,
+        which for a still camera and background is noise alone) and counted as
+        independent noise (its standard deviation, times 3) instead of as a coherent
+        residual (its worst case, which grows with every point). At most 3/4 of the
+        residual's variance is taken as noise, so the bound falls to no less than half
+        of what it is without; a background that changes more than the model's residual
+        (a moving camera) is not taken as noise. Set False when the background moves
+        with the camera's noise level (docs/tracker.md, *Noise in the bound*).
     """
 
     iterations: int = 5
@@ -295,6 +306,7 @@ class TrackerOptions:
     max_sensitivity_m: float = 0.005
     max_site_sensitivity_m: float = 0.005
     anchor_rotation_deg: float = 30.0
+    noise_from_background: bool = True
 
     def __post_init__(self):
         positive_int = ("iterations", "pyramid_levels", "point_stride", "max_points")
@@ -472,6 +484,18 @@ RULE_ISSUES = frozenset(
 #: prediction of the frame its schedule switches it on) is reported, metres.
 FAR_AT_START_M = 0.05
 
+# The noise estimate of ``TrackerOptions.noise_from_background`` (chosen before any
+# measurement, not tuned): background pixels at least this far (image pixels) from the
+# model's silhouette, at least this many of them; at most this share of the residual's
+# variance is taken as noise (the bound falls to no less than half); a noise estimate
+# above the residual's scale times this ratio is a moving background, not noise; the
+# noise counts in the bound as this many standard deviations.
+_NOISE_MARGIN_PX = 8.0
+_NOISE_MIN_PIXELS = 500
+_NOISE_MAX_SHARE = 0.75
+_NOISE_MAX_RATIO = 1.5
+_NOISE_SIGMAS = 3.0
+
 
 @dataclass(frozen=True)
 class FrameDiagnostics:
@@ -541,6 +565,12 @@ class FrameDiagnostics:
     unseen : tuple of str, joints with a coordinate of which the last solve's rows (image
         and constraints) determined a share ``1 − μ (M⁻¹)_ii`` below
         ``TrackerOptions.unseen_share``: their pose is mostly the prediction's
+    noise : float, the white noise estimated in the residual (brightness units, the
+        largest over the views): 1.4826 · median of the change since the last frame of the
+        smoothed image over the pixels the model does not cover
+        (``TrackerOptions.noise_from_background``; the bounds count at most √0.75 of the
+        residual's scale of it); NaN on the first frame, without the option, or when not
+        used (the background changed more than 1.5 times the model's residual scale)
     """
 
     iterations: int
@@ -573,6 +603,7 @@ class FrameDiagnostics:
     unseen: tuple = ()
     check_distance_m: float = float("nan")
     anchor_ncc: float = float("nan")
+    noise: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -1102,6 +1133,28 @@ class _View:
             sigma_r=_robust_scale(np.abs(r[ok]), opt.huber_min_sigma) if n_used else float("nan"),
         )
 
+    def background_noise(self, stacks) -> float:
+        """The white noise in this view's residual, from the pixels the model does not
+        cover (at least ``_NOISE_MARGIN_PX`` image pixels from its silhouette in the last
+        render): 1.4826 · median |E_t − E_{t−1}| of the finest level (smoothed as the rows
+        are), sampled on the render's grid. For a still camera and background that change
+        is two independent draws of the noise, as the residual between a frame and a
+        template taken from an earlier frame is. NaN on the first frame, or with fewer
+        than ``_NOISE_MIN_PIXELS`` such pixels."""
+        if self.prev_stacks is None or self._view is None:
+            return float("nan")
+        geom = self._view[1]
+        s = self.stride
+        margin = max(1, math.ceil(_NOISE_MARGIN_PX / s))
+        near = cv2.dilate((geom >= 0).astype(np.uint8), np.ones((2 * margin + 1,) * 2, np.uint8))
+        o = s // 2
+        d = stacks[0][o::s, o::s, 0] - self.prev_stacks[0][o::s, o::s, 0]
+        h, w = min(d.shape[0], geom.shape[0]), min(d.shape[1], geom.shape[1])
+        a = np.abs(d[:h, :w][near[:h, :w] == 0])
+        if len(a) < _NOISE_MIN_PIXELS:
+            return float("nan")
+        return 1.4826 * float(_median(a))
+
     def fall(self, valid, ncc_b, n) -> np.ndarray:
         """(nbody,) each body's dissimilarity with its key, 1 − ``ncc_b``, over its running
         level (at least ``ncc_level_floor``), for the bodies seen by at least half their
@@ -1371,6 +1424,7 @@ class Tracker:
             check_sensitivity_m=fit["check_sensitivity"],
             deviation_m=fit["deviation"],
             site_deviation_m=fit["site_deviation"],
+            noise=fit["noise"],
             contacts=self.contacts.in_contact if self.contacts is not None else (),
             unseen=self._unseen(fit.get("seen")),
             unconfirmed=fit["unconfirmed"],
@@ -1745,7 +1799,11 @@ class Tracker:
         A_last = [block.matrix() for block in rows]
         out = self._evidence(stacks, tpls, q, M_pix, mu, A_last)
         rho_last = [block.rho for block in rows]
-        out.update(self._sensitivity(q, M, mu, A_last, rho_last, jacp, out["sigma_r"]))
+        noise = [
+            view.background_noise(st) if opt.noise_from_background else math.nan
+            for view, st in zip(views, stacks, strict=True)
+        ]
+        out.update(self._sensitivity(q, M, mu, A_last, rho_last, jacp, out["sigma_r"], noise))
         names = [self.body.joint_names[j] for j in self._dof_joints[active]]
         out.update(q=q, iterations=iterations, issues=[], active_limits=tuple(names))
         return out
@@ -1783,6 +1841,7 @@ class Tracker:
             check_sensitivity=float("nan"),
             deviation=float("nan"),
             site_deviation=float("nan"),
+            noise=float("nan"),
         )
 
     def _evidence(self, stacks, tpls: list, q, M_pix, mu, A_last) -> dict:
@@ -1851,7 +1910,7 @@ class Tracker:
             pull_off_by_site=by_site,
         )
 
-    def _sensitivity(self, q, M, mu, A, rho, jacp, sigma_r) -> dict:
+    def _sensitivity(self, q, M, mu, A, rho, jacp, sigma_r, noise) -> dict:
         """How far the residual left at the final pose could move the solution: for a
         point with Jacobian J the last step is ``J M⁻¹ Aᵀ ρ r``, and over every residual
         field with ``|r_i| ≤ σ`` (σ the robust residual scale) its largest value along an
@@ -1861,8 +1920,14 @@ class Tracker:
         biases a direct alignment. Body origins (mean over moving bodies), constrained
         sites and checked sites (largest). Beside it, that standard deviation,
         ``σ ‖(J M⁻¹ Aᵀ ρ)‖₂`` per axis (``deviation``, ``site_deviation``; evidence only).
-        ``A``, ``rho``, ``sigma_r``: per view (each view's rows with its own σ; a view
-        without points is left out)."""
+
+        With a noise estimate σ_n (``noise``, :meth:`_View.background_noise`) the residual's
+        scale is split: the coherent part ``σ_c = √(σ² − σ_n²)`` (at least
+        ``√(1 − _NOISE_MAX_SHARE) σ``) keeps the worst-case sum, the noise counts as
+        ``_NOISE_SIGMAS`` of its standard deviation ``σ_n ‖(J M⁻¹ Aᵀ ρ)‖₂``; an estimate
+        above ``_NOISE_MAX_RATIO σ`` (a background that moved) or NaN is not used.
+        ``A``, ``rho``, ``sigma_r``, ``noise``: per view (each view's rows with its own σ;
+        a view without points is left out)."""
         try:
             factor = scipy.linalg.cho_factor(M)
         except (np.linalg.LinAlgError, ValueError):
@@ -1874,16 +1939,22 @@ class Tracker:
                 deviation=nan,
                 site_deviation=nan,
                 seen=np.zeros(len(M)),
+                noise=nan,
             )
-        blocks = [(s, A_v * rho_v[:, None]) for s, A_v, rho_v in zip(sigma_r, A, rho, strict=True)]
-        with_points = [(s, Aw) for s, Aw in blocks if not math.isnan(s)]
+        blocks = [
+            (s, _noise_split(s, n), A_v * rho_v[:, None])
+            for s, n, A_v, rho_v in zip(sigma_r, noise, A, rho, strict=True)
+        ]
+        with_points = [b for b in blocks if not math.isnan(b[0])]
         blocks = with_points or blocks
 
         def bound(J):  # (k, 3, n) -> (k,) bound, (k,) standard deviation
             X = scipy.linalg.cho_solve(factor, J.reshape(-1, J.shape[2]).T)  # (n, 3k)
-            W = [(s, Aw @ X) for s, Aw in blocks]
-            per_axis = sum(s * np.abs(w).sum(axis=0) for s, w in W)
-            var_axis = sum(s * s * (w * w).sum(axis=0) for s, w in W)
+            W = [(s, split, Aw @ X) for s, split, Aw in blocks]
+            coherent = sum(c * np.abs(w).sum(axis=0) for _, (c, _), w in W)
+            noisy = np.sqrt(sum(n * n * (w * w).sum(axis=0) for _, (_, n), w in W))
+            var_axis = sum(s * s * (w * w).sum(axis=0) for s, _, w in W)
+            per_axis = coherent + _NOISE_SIGMAS * noisy
             return (
                 np.linalg.norm(per_axis.reshape(len(J), 3), axis=1),
                 np.sqrt(var_axis.reshape(len(J), 3).sum(axis=1)),
@@ -1914,6 +1985,10 @@ class Tracker:
             deviation=body_sd,
             site_deviation=site_sd,
             seen=share,
+            noise=max(
+                (n for s, n in zip(sigma_r, noise, strict=True) if _noise_split(s, n)[1]),
+                default=nan,
+            ),
         )
 
     def _image_pull(self, q, M_pix, mu, A_last, weighted_r) -> tuple[float, float, tuple]:
@@ -1949,6 +2024,16 @@ class Tracker:
         per_site = np.max(pulls_off, axis=0)
         by_site = tuple((s, float(v)) for s, v in zip(sites, per_site, strict=True))
         return float(np.max(pulls)), float(np.max(per_site)), by_site
+
+
+def _noise_split(sigma: float, noise: float) -> tuple[float, float]:
+    """(coherent scale, noise scale) of a residual of robust scale ``sigma`` with the
+    noise estimate ``noise`` (:meth:`Tracker._sensitivity`); ``(sigma, 0)`` when the
+    estimate is NaN or above ``_NOISE_MAX_RATIO sigma``."""
+    if not (noise > 0) or not (noise <= _NOISE_MAX_RATIO * sigma):
+        return sigma, 0.0
+    noise = min(noise, math.sqrt(_NOISE_MAX_SHARE) * sigma)
+    return math.sqrt(sigma * sigma - noise * noise), noise
 
 
 def _robust_scale(a: np.ndarray, floor: float) -> float:

@@ -5,6 +5,7 @@ import inspect
 import logging
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -652,3 +653,66 @@ def test_the_robust_scale_has_a_floor():
     tiny[300:] = 1e-9  # almost 0: without the floor σ ~ 1e-9 and the signal is all outliers
     assert _huber_weights(tiny, 4.0, 0.0)[np.abs(r) > 1e-3].max() < 1e-5
     assert _huber_weights(tiny, 4.0, floor)[np.abs(r) < 4 * floor].min() == 1.0
+
+
+def test_the_noise_split_keeps_at_least_half_of_the_coherent_scale():
+    from geotrack.tracker import _noise_split
+
+    assert _noise_split(0.02, math.nan) == (0.02, 0.0)
+    assert _noise_split(0.02, 0.0) == (0.02, 0.0)
+    assert _noise_split(0.02, 0.031) == (0.02, 0.0)  # above 1.5 σ: a moving background
+    c, n = _noise_split(0.02, 0.012)
+    assert n == 0.012 and c == pytest.approx(0.016)  # √(0.02² − 0.012²)
+    c, n = _noise_split(0.02, 0.025)  # more noise than residual: capped at 3/4 of σ²
+    assert c == pytest.approx(0.01) and n == pytest.approx(math.sqrt(0.75) * 0.02)
+
+
+def _noisy(frames, sigma, seed=0, moving_background=False):
+    """Float frames on a grey background (0.5 where the arm's render is black) with white
+    noise of ``sigma`` alike on the three channels (grey noise ``sigma``); optionally a
+    background that changes each frame (a fresh random texture, 0.2 to 0.8)."""
+    rng = np.random.default_rng(seed)
+    background = frames.sum(axis=-1, keepdims=True) == 0
+    out = 0.1 + 0.8 * (frames.astype(np.float32) / 255.0)  # room for the noise in [0, 1]
+    for t in range(len(out)):
+        fill = 0.5 if not moving_background else rng.uniform(0.2, 0.8, out.shape[1:3] + (1,))
+        out[t] = np.where(background[t], fill, out[t])
+        out[t] += rng.normal(0.0, sigma, out.shape[1:3] + (1,)).astype(np.float32)
+    return np.clip(out, 0.0, 1.0)
+
+
+def test_the_noise_is_estimated_from_the_background_and_taken_out_of_the_bound(
+    arm, arm_camera, arm_clip
+):
+    # The change since the last frame of the smoothed background is two draws of the
+    # smoothed noise: σ √2 ‖g‖₂ with g the 9x9 Gaussian of σ = 1 px (‖g‖₂² = 0.0796), 0.399 σ.
+    # Measured (2026-12-24, 8 frames at 160x120, σ = 0.03): within 2.7 % of it on every
+    # frame after the first; the residual is mostly noise, so the cap holds and the bound
+    # with the noise taken out is 0.63-0.64 of the bound without (3.5-4.3 mm). Bounds: 5 %,
+    # and the ratio in (0.5, 0.95) (0.5 is the floor by construction).
+    frames, truth = arm_clip
+    noisy = _noisy(frames[:8], 0.03)
+    kernel = cv2.getGaussianKernel(9, 1.0)
+    want = 0.03 * math.sqrt(2.0) * float((kernel**2).sum())
+    with_noise = geotrack.track(noisy, arm_camera, arm, truth[0]).diagnostics
+    without = geotrack.track(
+        noisy, arm_camera, arm, truth[0], options=O(noise_from_background=False)
+    ).diagnostics
+    assert math.isnan(with_noise[0].noise)
+    got = np.array([d.noise for d in with_noise[1:]])
+    np.testing.assert_allclose(got, want, rtol=0.05)
+    assert all(math.isnan(d.noise) for d in without)
+    ratio = np.array([a.sensitivity_m / b.sensitivity_m for a, b in zip(with_noise, without)][1:])
+    assert np.all(ratio > 0.5) and np.all(ratio < 0.95)
+
+
+def test_a_still_or_moving_background_leaves_the_bound_alone(arm, arm_camera, arm_clip):
+    # Noiseless frames: the background does not change, nothing is taken out and the
+    # bound is the one without the estimate, to the bit. A background that changes each
+    # frame far more than the model's residual is not noise: not used either.
+    frames, truth = arm_clip
+    for clip in (frames[:5], _noisy(frames[:5], 0.002, moving_background=True)):
+        a = geotrack.track(clip, arm_camera, arm, truth[0]).diagnostics
+        b = geotrack.track(clip, arm_camera, arm, truth[0], options=O(noise_from_background=False))
+        assert all(math.isnan(d.noise) for d in a)
+        assert [d.sensitivity_m for d in a] == [d.sensitivity_m for d in b.diagnostics]
