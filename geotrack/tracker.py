@@ -1153,7 +1153,7 @@ class _View:
         a = np.abs(d[:h, :w][near[:h, :w] == 0])
         if len(a) < _NOISE_MIN_PIXELS:
             return float("nan")
-        return 1.4826 * float(_median(a))
+        return _robust_scale(a, 0.0)
 
     def fall(self, valid, ncc_b, n) -> np.ndarray:
         """(nbody,) each body's dissimilarity with its key, 1 − ``ncc_b``, over its running
