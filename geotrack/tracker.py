@@ -262,9 +262,11 @@ class TrackerOptions:
         independent noise (its standard deviation, times 3) instead of as a coherent
         residual (its worst case, which grows with every point). At most 3/4 of the
         residual's variance is taken as noise, so the bound falls to no less than half
-        of what it is without; a background that changes more than the model's residual
-        (a moving camera) is not taken as noise. Set False when the background moves
-        with the camera's noise level (docs/tracker.md, *Noise in the bound*).
+        of what it is without. A background whose last two changes do not look like
+        white noise (a mean change, successive changes that do not correlate by −1/2,
+        more than 5 % of it changing a lot: a pan, a flicker, things moving behind the
+        model) or that changes more than the model's residual is not taken as noise
+        (docs/tracker.md, *Noise in the bound*).
     """
 
     iterations: int = 5
@@ -495,6 +497,15 @@ _NOISE_MIN_PIXELS = 500
 _NOISE_MAX_SHARE = 0.75
 _NOISE_MAX_RATIO = 1.5
 _NOISE_SIGMAS = 3.0
+# ... and the test that the background changes like white noise, frame to frame
+# (:func:`_white_noise_scale`, also set before any measurement): changes beyond this many
+# scales are things that moved, left out, and they must be less than this share of the
+# background; of the rest, the mean change at most this share of the scale, and the
+# correlation of two successive changes within this of white noise's −1/2.
+_NOISE_TRIM = 4.0
+_NOISE_MAX_MOVERS = 0.5
+_NOISE_MAX_MEAN = 0.25
+_NOISE_CORRELATION_TOL = 0.15
 
 
 @dataclass(frozen=True)
@@ -569,8 +580,9 @@ class FrameDiagnostics:
         largest over the views): 1.4826 · median of the change since the last frame of the
         smoothed image over the pixels the model does not cover
         (``TrackerOptions.noise_from_background``; the bounds count at most √0.75 of the
-        residual's scale of it); NaN on the first frame, without the option, or when not
-        used (the background changed more than 1.5 times the model's residual scale)
+        residual's scale of it); NaN on the first two frames, without the option, or when
+        not used (the background's changes were not like white noise, or it changed more
+        than 1.5 times the model's residual scale)
     """
 
     iterations: int
@@ -846,6 +858,7 @@ class _View:
         self.offset = [np.zeros(nbody) for _ in self.levels]
         self.renderer = None
         self.prev_stacks = None  # the previous frame's pyramid
+        self.prev2_stacks = None  # and the one before (the noise estimate's whiteness test)
         self.template: _Template | None = None
         self.key_rot = np.tile(np.eye(3), (nbody, 1, 1))
         self.n_first = 0
@@ -1139,21 +1152,24 @@ class _View:
         render): 1.4826 · median |E_t − E_{t−1}| of the finest level (smoothed as the rows
         are), sampled on the render's grid. For a still camera and background that change
         is two independent draws of the noise, as the residual between a frame and a
-        template taken from an earlier frame is. NaN on the first frame, or with fewer
-        than ``_NOISE_MIN_PIXELS`` such pixels."""
-        if self.prev_stacks is None or self._view is None:
+        template taken from an earlier frame is. NaN on the first two frames, with fewer
+        than ``_NOISE_MIN_PIXELS`` such pixels, or when the background's last two changes
+        are not like white noise (:func:`_white_noise_scale`, which also leaves out the
+        pixels that moved: a pan or a flicker is refused)."""
+        if self.prev2_stacks is None or self._view is None:
             return float("nan")
         geom = self._view[1]
         s = self.stride
         margin = max(1, math.ceil(_NOISE_MARGIN_PX / s))
         near = cv2.dilate((geom >= 0).astype(np.uint8), np.ones((2 * margin + 1,) * 2, np.uint8))
         o = s // 2
-        d = stacks[0][o::s, o::s, 0] - self.prev_stacks[0][o::s, o::s, 0]
-        h, w = min(d.shape[0], geom.shape[0]), min(d.shape[1], geom.shape[1])
-        a = np.abs(d[:h, :w][near[:h, :w] == 0])
-        if len(a) < _NOISE_MIN_PIXELS:
+        e0, e1, e2 = (st[0][o::s, o::s, 0] for st in (stacks, self.prev_stacks, self.prev2_stacks))
+        h, w = min(e0.shape[0], geom.shape[0]), min(e0.shape[1], geom.shape[1])
+        far = near[:h, :w] == 0
+        d1 = (e0 - e1)[:h, :w][far]
+        if len(d1) < _NOISE_MIN_PIXELS:
             return float("nan")
-        return _robust_scale(a, 0.0)
+        return _white_noise_scale(d1, (e1 - e2)[:h, :w][far])
 
     def fall(self, valid, ncc_b, n) -> np.ndarray:
         """(nbody,) each body's dissimilarity with its key, 1 − ``ncc_b``, over its running
@@ -1454,6 +1470,7 @@ class Tracker:
                     rekeyed += [self._body_names[b] for b in np.flatnonzero(bodies)]
                 view.template = tpl
         for view, st in zip(self.views, stacks, strict=True):
+            view.prev2_stacks = view.prev_stacks
             view.prev_stacks = st
         # this frame's change of pose is a motion to extrapolate only when it was tracked
         # under the constraints of the frame before (a constraint that switches on or off
@@ -1698,6 +1715,7 @@ class Tracker:
             view.key_rot[:] = xmat
             view.anchor_rot = xmat.copy()
             view.prev_stacks = stacks[k]
+            view.prev2_stacks = None
         self._texture_first = float(np.mean(np.concatenate(grads)))
         self._n_first = sum(view.n_first for view in self.views)
         self._push(q)
@@ -2034,6 +2052,43 @@ def _noise_split(sigma: float, noise: float) -> tuple[float, float]:
         return sigma, 0.0
     noise = min(noise, math.sqrt(_NOISE_MAX_SHARE) * sigma)
     return math.sqrt(sigma * sigma - noise * noise), noise
+
+
+def _white_noise_scale(d1: np.ndarray, d2: np.ndarray) -> float:
+    """The robust scale (1.4826 · median |d1|) of the white noise in two successive changes
+    of the same background pixels, ``d1`` = E_t − E_{t−1} and ``d2`` = E_{t−1} − E_{t−2}, over
+    the pixels that did not move; 0 when nothing changed; NaN when the changes do not look
+    like white noise on a still background.
+
+    Pixels that change by more than ``_NOISE_TRIM`` scales in either change moved (a door
+    swinging behind the model, a passer-by) and are left out, twice, the scale taken again
+    from the rest; they must be less than ``_NOISE_MAX_MOVERS`` of the pixels. White noise
+    then gives each change a mean of 0 and two successive changes a correlation of −1/2
+    (they share E_{t−1} with opposite signs). A slow pan or drift makes them alike
+    (correlation towards +1) and a flicker shifts the mean: refused beyond
+    ``_NOISE_MAX_MEAN`` scales or ``_NOISE_CORRELATION_TOL`` from −1/2."""
+    scale = _robust_scale(np.abs(d1), 0.0)
+    if not scale > 0:
+        return 0.0
+    for _ in range(2):
+        still = (np.abs(d1) <= _NOISE_TRIM * scale) & (np.abs(d2) <= _NOISE_TRIM * scale)
+        if still.sum() < max(_NOISE_MIN_PIXELS, (1.0 - _NOISE_MAX_MOVERS) * len(d1)):
+            return float("nan")
+        scale = _robust_scale(np.abs(d1[still]), 0.0)
+        if not scale > 0:
+            return 0.0
+    a, b = d1[still], d2[still]
+    if abs(float(np.mean(a, dtype=np.float64))) > _NOISE_MAX_MEAN * scale:
+        return float("nan")
+    # the correlation from robust scales: var(a ± b) = var a + var b ± 2 cov, so
+    # (S₊² − S₋²) / (S₊² + S₋²) is cov / var for equal variances (a few pixels that moved
+    # less than the trim shift the medians by their share only)
+    plus = _robust_scale(np.abs(a + b), 0.0) ** 2
+    minus = _robust_scale(np.abs(a - b), 0.0) ** 2
+    if not plus + minus > 0:
+        return float("nan")
+    corr = (plus - minus) / (plus + minus)
+    return scale if abs(corr + 0.5) <= _NOISE_CORRELATION_TOL else float("nan")
 
 
 def _robust_scale(a: np.ndarray, floor: float) -> float:

@@ -667,17 +667,26 @@ def test_the_noise_split_keeps_at_least_half_of_the_coherent_scale():
     assert c == pytest.approx(0.01) and n == pytest.approx(math.sqrt(0.75) * 0.02)
 
 
-def _noisy(frames, sigma, seed=0, moving_background=False):
+def _noisy(frames, sigma, seed=0, moving_background=False, pan_px=0.0):
     """Float frames on a grey background (0.5 where the arm's render is black) with white
     noise of ``sigma`` alike on the three channels (grey noise ``sigma``); optionally a
-    background that changes each frame (a fresh random texture, 0.2 to 0.8)."""
+    background that changes each frame (a fresh random texture, 0.2 to 0.8), or a smooth
+    texture (standard deviation 0.06 about 0.5) that slides ``pan_px`` pixels per frame."""
     rng = np.random.default_rng(seed)
     background = frames.sum(axis=-1, keepdims=True) == 0
     out = 0.1 + 0.8 * (frames.astype(np.float32) / 255.0)  # room for the noise in [0, 1]
+    h, w = out.shape[1:3]
+    texture = cv2.GaussianBlur(rng.uniform(size=(h, w + 50)).astype(np.float32), (0, 0), 3.0)
+    texture = 0.5 + 0.06 * (texture - texture.mean()) / texture.std()
     for t in range(len(out)):
-        fill = 0.5 if not moving_background else rng.uniform(0.2, 0.8, out.shape[1:3] + (1,))
+        fill = 0.5
+        if moving_background:
+            fill = rng.uniform(0.2, 0.8, (h, w, 1))
+        elif pan_px:
+            shift = np.float32([[1, 0, -pan_px * t], [0, 1, 0]])
+            fill = cv2.warpAffine(texture, shift, (w + 50, h))[:, :w, None]
         out[t] = np.where(background[t], fill, out[t])
-        out[t] += rng.normal(0.0, sigma, out.shape[1:3] + (1,)).astype(np.float32)
+        out[t] += rng.normal(0.0, sigma, (h, w, 1)).astype(np.float32)
     return np.clip(out, 0.0, 1.0)
 
 
@@ -687,9 +696,10 @@ def test_the_noise_is_estimated_from_the_background_and_taken_out_of_the_bound(
     # The change since the last frame of the smoothed background is two draws of the
     # smoothed noise: σ √2 ‖g‖₂ with g the 9x9 Gaussian of σ = 1 px (‖g‖₂² = 0.0796), 0.399 σ.
     # Measured (2026-12-24, 8 frames at 160x120, σ = 0.03): within 2.7 % of it on every
-    # frame after the first; the residual is mostly noise, so the cap holds and the bound
-    # with the noise taken out is 0.63-0.64 of the bound without (3.5-4.3 mm). Bounds: 5 %,
-    # and the ratio in (0.5, 0.95) (0.5 is the floor by construction).
+    # frame from the third (the first two have no two changes to test for whiteness); the
+    # residual is mostly noise, so the cap holds and the bound with the noise taken out is
+    # 0.63-0.64 of the bound without (3.5-4.3 mm). Bounds: 5 %, and the ratio in
+    # (0.5, 0.95) (0.5 is the floor by construction).
     frames, truth = arm_clip
     noisy = _noisy(frames[:8], 0.03)
     kernel = cv2.getGaussianKernel(9, 1.0)
@@ -698,20 +708,48 @@ def test_the_noise_is_estimated_from_the_background_and_taken_out_of_the_bound(
     without = geotrack.track(
         noisy, arm_camera, arm, truth[0], options=O(noise_from_background=False)
     ).diagnostics
-    assert math.isnan(with_noise[0].noise)
-    got = np.array([d.noise for d in with_noise[1:]])
+    assert math.isnan(with_noise[0].noise) and math.isnan(with_noise[1].noise)
+    got = np.array([d.noise for d in with_noise[2:]])
     np.testing.assert_allclose(got, want, rtol=0.05)
     assert all(math.isnan(d.noise) for d in without)
-    ratio = np.array([a.sensitivity_m / b.sensitivity_m for a, b in zip(with_noise, without)][1:])
+    ratio = np.array([a.sensitivity_m / b.sensitivity_m for a, b in zip(with_noise, without)][2:])
     assert np.all(ratio > 0.5) and np.all(ratio < 0.95)
+
+
+def test_the_white_noise_scale_leaves_out_what_moved_and_refuses_a_pan_or_a_flicker():
+    from geotrack.tracker import _white_noise_scale
+
+    rng = np.random.default_rng(0)
+    n = rng.normal(0.0, 0.01, (3, 20000))  # three frames of white noise, 20,000 pixels
+    d1, d2 = n[0] - n[1], n[1] - n[2]
+    want = 0.01 * math.sqrt(2.0)  # the scale of a change: two draws
+    assert _white_noise_scale(d1, d2) == pytest.approx(want, rel=0.03)
+    # a fifth of the pixels moved (a door swinging behind the model): left out
+    moved = np.where(np.arange(20000) < 4000, rng.uniform(0.2, 0.5, 20000), 0.0)
+    assert _white_noise_scale(d1 + moved, d2 + moved) == pytest.approx(want, rel=0.03)
+    most = np.where(np.arange(20000) < 12000, 0.3, 0.0)  # more than half: no still background
+    assert math.isnan(_white_noise_scale(d1 + most, d2 + most))
+    drift = rng.normal(0.0, 0.01, 20000)  # a pan: the same change twice, under the noise
+    assert math.isnan(_white_noise_scale(d1 + drift, d2 + drift))
+    assert math.isnan(_white_noise_scale(d1 + 0.005, d2))  # a flicker: 0.35 scales brighter
+    assert _white_noise_scale(np.zeros(20000), np.zeros(20000)) == 0.0  # nothing changed
+    assert math.isnan(_white_noise_scale(d1[:400], d2[:400]))  # too few pixels to tell
 
 
 def test_a_still_or_moving_background_leaves_the_bound_alone(arm, arm_camera, arm_clip):
     # Noiseless frames: the background does not change, nothing is taken out and the
     # bound is the one without the estimate, to the bit. A background that changes each
-    # frame far more than the model's residual is not noise: not used either.
+    # frame far more than the model's residual is not noise: not used either. Nor is a
+    # noiseless background that slides 0.1 px per frame: without the whiteness test its
+    # change read as 0.0012 of noise on every frame from the third and took the bound to
+    # 0.83-0.93 of its value, with no noise at all (measured 2026-12-24).
     frames, truth = arm_clip
-    for clip in (frames[:5], _noisy(frames[:5], 0.002, moving_background=True)):
+    clips = (
+        frames[:5],
+        _noisy(frames[:5], 0.002, moving_background=True),
+        _noisy(frames[:8], 0.0, pan_px=0.1),
+    )
+    for clip in clips:
         a = geotrack.track(clip, arm_camera, arm, truth[0]).diagnostics
         b = geotrack.track(clip, arm_camera, arm, truth[0], options=O(noise_from_background=False))
         assert all(math.isnan(d.noise) for d in a)
