@@ -494,6 +494,7 @@ FAR_AT_START_M = 0.05
 # noise counts in the bound as this many standard deviations.
 _NOISE_MARGIN_PX = 8.0
 _NOISE_MIN_PIXELS = 500
+_NOISE_SAMPLE = 20_000  # pixels of the lattice the estimate reads (its scale to about 1 %)
 _NOISE_MAX_SHARE = 0.75
 _NOISE_MAX_RATIO = 1.5
 _NOISE_SIGMAS = 3.0
@@ -1150,7 +1151,8 @@ class _View:
         """The white noise in this view's residual, from the pixels the model does not
         cover (at least ``_NOISE_MARGIN_PX`` image pixels from its silhouette in the last
         render): 1.4826 · median |E_t − E_{t−1}| of the finest level (smoothed as the rows
-        are), sampled on the render's grid. For a still camera and background that change
+        are), sampled on a lattice of the render's grid of about ``_NOISE_SAMPLE`` pixels.
+        For a still camera and background that change
         is two independent draws of the noise, as the residual between a frame and a
         template taken from an earlier frame is. NaN on the first two frames, with fewer
         than ``_NOISE_MIN_PIXELS`` such pixels, or when the background's last two changes
@@ -1165,11 +1167,12 @@ class _View:
         o = s // 2
         e0, e1, e2 = (st[0][o::s, o::s, 0] for st in (stacks, self.prev_stacks, self.prev2_stacks))
         h, w = min(e0.shape[0], geom.shape[0]), min(e0.shape[1], geom.shape[1])
-        far = near[:h, :w] == 0
-        d1 = (e0 - e1)[:h, :w][far]
-        if len(d1) < _NOISE_MIN_PIXELS:
+        k = max(1, round(math.sqrt(h * w / _NOISE_SAMPLE)))  # a lattice of the grid
+        far = near[:h:k, :w:k] == 0
+        if far.sum() < _NOISE_MIN_PIXELS:
             return float("nan")
-        return _white_noise_scale(d1, (e1 - e2)[:h, :w][far])
+        e0, e1, e2 = (e[:h:k, :w:k][far] for e in (e0, e1, e2))
+        return _white_noise_scale(e0 - e1, e1 - e2)
 
     def fall(self, valid, ncc_b, n) -> np.ndarray:
         """(nbody,) each body's dissimilarity with its key, 1 − ``ncc_b``, over its running
@@ -2112,10 +2115,10 @@ def _median(a: np.ndarray) -> float:
     NaN, without the overhead of the general function)."""
     n = len(a)
     k = n // 2
-    p = np.partition(a, (k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
-    if np.isnan(p[-1]):
+    if np.isnan(a).any():
         return np.float64(np.nan)
-    return p[k] if n % 2 else (p[k - 1] + p[k]) / 2
+    p = np.partition(a, k)  # one kth: several cost five times as much
+    return p[k] if n % 2 else (p[:k].max() + p[k]) / 2
 
 
 def _fit_gain_offset(e, T, bodies, rho, nbody):

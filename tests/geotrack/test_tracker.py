@@ -655,6 +655,20 @@ def test_the_robust_scale_has_a_floor():
     assert _huber_weights(tiny, 4.0, floor)[np.abs(r) < 4 * floor].min() == 1.0
 
 
+def test_the_median_is_numpys():
+    # _median partitions at one kth (several cost five times as much): np.median's value
+    # to the bit, odd and even lengths, ties, both float types; NaN when one is NaN
+    from geotrack.tracker import _median
+
+    rng = np.random.default_rng(0)
+    for n in (*range(1, 40), 1000, 1001):
+        for dtype in (np.float32, np.float64):
+            a = rng.normal(size=n).astype(dtype)
+            for values in (a, np.round(a, 1)):
+                assert _median(values) == np.median(values)
+    assert math.isnan(_median(np.array([1.0, math.nan, 2.0])))
+
+
 def test_the_noise_split_keeps_at_least_half_of_the_coherent_scale():
     from geotrack.tracker import _noise_split
 
