@@ -262,10 +262,11 @@ class TrackerOptions:
         independent noise (its standard deviation, times 3) instead of as a coherent
         residual (its worst case, which grows with every point). At most 3/4 of the
         residual's variance is taken as noise, so the bound falls to no less than half
-        of what it is without. A background whose last two changes do not look like
-        white noise (a mean change, successive changes that do not correlate by −1/2,
-        more than 5 % of it changing a lot: a pan, a flicker, things moving behind the
-        model) or that changes more than the model's residual is not taken as noise
+        of what it is without. Background pixels that changed a lot (things moving
+        behind the model) are left out of the estimate; a background whose last two
+        changes do not look like white noise (a mean change: a flicker; successive
+        changes that do not correlate by −1/2: a pan; half of it or more changing a
+        lot) or that changes more than the model's residual is not taken as noise
         (docs/tracker.md, *Noise in the bound*).
     """
 
